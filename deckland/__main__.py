@@ -1,0 +1,5 @@
+import sys
+
+from deckland.cli import main
+
+sys.exit(main())

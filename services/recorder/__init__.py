@@ -1,0 +1,1 @@
+"""Mission recorder (MCAP) and log tools."""

@@ -1,0 +1,1 @@
+"""deckland common library: message schemas, key expressions, codec, parameters, zenoh config, service runtime."""

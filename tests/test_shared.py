@@ -1,0 +1,121 @@
+"""Shared library: codec validation, parameter validation, keys, zenoh config."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from deckland.shared import keys
+from deckland.shared.codec import DecodeError, decode, encode, json_schema
+from deckland.shared.messages import TOPIC_SCHEMAS, FsmState, OperatorCommand, RtkSolution, schema_for_key
+from deckland.shared.params import Choice, Float, ParamError, Params, definitions, load, update
+from deckland.shared.zenoh_config import ZenohSettings, settings_from
+
+
+class _P(Params, kw_only=True):
+    gain: Float("1/s", 0.0, 10.0, "a gain") = 1.0
+    policy: Choice("a policy", "a", "b") = "a"
+
+
+def test_roundtrip_and_rejects_nonfinite_and_garbage():
+    m = OperatorCommand(stamp_s=1.0, sample_time_s=1.0, id="x", command="land")
+    assert decode(encode(m), OperatorCommand) == m
+    for bad in (b"\x00\xffgarbage", b'{"stamp_s":1e999,"sample_time_s":1,"id":"x","command":"land"}',
+                b'{"stamp_s":1,"sample_time_s":1,"id":"x","command":"jump"}',
+                b'{"stamp_s":1,"sample_time_s":1,"id":"x","command":"land","extra":1}',
+                b'{"stamp_s":"1","sample_time_s":1,"id":"x","command":"land"}'):
+        with pytest.raises(DecodeError):
+            decode(bad, OperatorCommand)
+
+
+def test_nan_rejected_at_construction():
+    with pytest.raises(ValueError, match="finite"):
+        OperatorCommand(stamp_s=float("nan"), sample_time_s=1.0, id="x", command="land")
+
+
+def test_every_schema_is_a_json_object_with_described_fields():
+    for cls in set(TOPIC_SCHEMAS.values()):
+        s = json_schema(cls)
+        assert s["type"] == "object", cls
+        assert "stamp_s" in s["properties"] and "sample_time_s" in s["properties"]
+    props = json_schema(RtkSolution)["properties"]
+    assert "NED" in props["north_m"]["description"]
+
+
+def test_schema_for_key():
+    assert schema_for_key(keys.rtk_solution("platform")) is RtkSolution
+    assert schema_for_key(keys.fsm_state("hexa1")) is FsmState
+    assert schema_for_key("deckland/nope") is None
+
+
+def test_params_refuse_out_of_range_with_message():
+    p = load(_P)
+    with pytest.raises(ParamError) as ei:
+        update(p, {"gain": 11.0, "nope": 1})
+    assert "gain" in ei.value.errors and "[0.0, 10.0]" in ei.value.errors["gain"]
+    assert "unknown" in ei.value.errors["nope"]
+    assert update(p, {"gain": 2}).gain == 2.0
+    assert p.gain == 1.0  # unchanged
+    d = {x.name: x for x in definitions(_P)}
+    assert d["gain"].unit == "1/s" and d["gain"].max == 10.0 and d["policy"].choices == ["a", "b"]
+
+
+def test_keys_validate_segments():
+    with pytest.raises(ValueError):
+        keys.fsm_state("bad/id")
+    assert keys.parse_alive(keys.alive("hexa1", "fsm")) == ("hexa1", "fsm")
+
+
+def test_zenoh_settings_defaults_and_errors():
+    import argparse
+
+    s = settings_from(argparse.Namespace(), None)
+    assert s.connect == ["tcp/127.0.0.1:7447"] and not s.multicast and s.mode == "peer"
+    with pytest.raises(ValueError, match="endpoint"):
+        ZenohSettings(connect=["127.0.0.1:7447"]).validate()
+
+
+def test_service_runtime_over_real_zenoh(zenoh_router, zsession):
+    """Heartbeat, liveliness, a bad payload counted and survived, and a live parameter change echoed."""
+    import threading
+
+    from deckland.shared.messages import Health, ParamState, ParamUpdate, ParamUpdateResult
+    from deckland.shared.service import Service, ServiceContext
+
+    ctx = ServiceContext(name="probe", scope="hexa1", vehicle="hexa1",
+                         zenoh=ZenohSettings(connect=[zenoh_router]))
+    svc = Service(ctx, params=_P())
+    got = svc.subscribe(keys.fsm_command("hexa1"), OperatorCommand)
+    t = threading.Thread(target=svc.run, args=(None, 20.0), daemon=True)
+    alive, health, results, states = [], [], [], []
+    zsession.liveliness().declare_subscriber(keys.ALL_ALIVE, lambda s: alive.append(str(s.kind)), history=True)
+    zsession.declare_subscriber(keys.health("hexa1", "probe"), lambda s: health.append(decode(s.payload.to_bytes(), Health)))
+    zsession.declare_subscriber(keys.params_result("hexa1", "probe"), lambda s: results.append(decode(s.payload.to_bytes(), ParamUpdateResult)))
+    zsession.declare_subscriber(keys.params("hexa1", "probe"), lambda s: states.append(decode(s.payload.to_bytes(), ParamState)))
+    t.start()
+    try:
+        deadline = time.time() + 5
+        while time.time() < deadline and not (alive and health):
+            time.sleep(0.05)
+        assert alive and health
+        zsession.put(keys.fsm_command("hexa1"), b"not json")
+        zsession.put(keys.fsm_command("hexa1"), encode(OperatorCommand(stamp_s=1, sample_time_s=1, id="a", command="land")))
+        deadline = time.time() + 5
+        while time.time() < deadline and got.get() is None:
+            time.sleep(0.05)
+        assert got.get().id == "a" and svc.counters["rejected"] == 1
+        for i, v in enumerate((20.0, 3.5)):
+            zsession.put(keys.params_set("hexa1", "probe"),
+                         encode(ParamUpdate(stamp_s=1, sample_time_s=1, id=f"u{i}", values={"gain": v})))
+        deadline = time.time() + 5
+        while time.time() < deadline and len(results) < 2:
+            time.sleep(0.05)
+        assert [r.accepted for r in results] == [False, True]
+        assert svc.params.gain == 3.5 and states[-1].values["gain"] == 3.5
+        replies = list(zsession.get(keys.params("hexa1", "probe")))
+        assert decode(replies[0].ok.payload.to_bytes(), ParamState).values["gain"] == 3.5
+    finally:
+        svc.stop()
+        t.join(5)
+    assert not t.is_alive()
