@@ -53,9 +53,9 @@ class Message(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
                         raise ValueError(f"field `{name}[{i}]` must be finite, got {item!r}")
 
 
-def f(description: str, unit: str | None = None) -> Any:
-    """Annotated float with a description (and unit) for schema generation."""
-    return Annotated[float, _doc(description, **({"unit": unit} if unit else {}))]
+def M(description: str, unit: str | None = None) -> msgspec.Meta:  # noqa: N802
+    """Field metadata: a description (saying the frame) and a unit, for schema generation."""
+    return _doc(description, **({"unit": unit} if unit else {}))
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -70,7 +70,7 @@ class Health(Message, kw_only=True):
     service: str
     scope: str
     pid: int
-    uptime_s: f("Seconds since the service started", "s")
+    uptime_s: Annotated[float, M("Seconds since the service started", "s")]
     status: HealthStatus
     detail: str = ""
     counters: dict[str, int] = {}
@@ -95,22 +95,22 @@ class RtkSolution(Message, kw_only=True):
     fix: RtkFix
     quality: Annotated[int, _doc("RTKLIB Q: 1 fix, 2 float, 3 sbas, 4 dgps, 5 single, 6 ppp, 7 dr")]
     num_sats: int
-    lat_deg: f("WGS84 latitude", "deg")
-    lon_deg: f("WGS84 longitude", "deg")
-    height_m: f("WGS84 ellipsoidal height", "m")
-    north_m: f("Position north of the origin, NED", "m")
-    east_m: f("Position east of the origin, NED", "m")
-    down_m: f("Position below the origin, NED", "m")
+    lat_deg: Annotated[float, M("WGS84 latitude", "deg")]
+    lon_deg: Annotated[float, M("WGS84 longitude", "deg")]
+    height_m: Annotated[float, M("WGS84 ellipsoidal height", "m")]
+    north_m: Annotated[float, M("Position north of the origin, NED", "m")]
+    east_m: Annotated[float, M("Position east of the origin, NED", "m")]
+    down_m: Annotated[float, M("Position below the origin, NED", "m")]
     has_velocity: bool
-    vn_mps: f("Velocity north, NED (0 if has_velocity is false)", "m/s") = 0.0
-    ve_mps: f("Velocity east, NED (0 if has_velocity is false)", "m/s") = 0.0
-    vd_mps: f("Velocity down, NED (0 if has_velocity is false)", "m/s") = 0.0
-    sd_north_m: f("Standard deviation of north position", "m")
-    sd_east_m: f("Standard deviation of east position", "m")
-    sd_down_m: f("Standard deviation of down position", "m")
-    sd_vel_mps: f("Largest standard deviation of the velocity components (0 if none)", "m/s") = 0.0
-    age_s: f("Age of differential corrections (rover time - base time)", "s")
-    ratio: f("Ambiguity-resolution ratio (0 if not attempted)")
+    vn_mps: Annotated[float, M("Velocity north, NED (0 if has_velocity is false)", "m/s")] = 0.0
+    ve_mps: Annotated[float, M("Velocity east, NED (0 if has_velocity is false)", "m/s")] = 0.0
+    vd_mps: Annotated[float, M("Velocity down, NED (0 if has_velocity is false)", "m/s")] = 0.0
+    sd_north_m: Annotated[float, M("Standard deviation of north position", "m")]
+    sd_east_m: Annotated[float, M("Standard deviation of east position", "m")]
+    sd_down_m: Annotated[float, M("Standard deviation of down position", "m")]
+    sd_vel_mps: Annotated[float, M("Largest standard deviation of the velocity components (0 if none)", "m/s")] = 0.0
+    age_s: Annotated[float, M("Age of differential corrections (rover time - base time)", "s")]
+    ratio: Annotated[float, M("Ambiguity-resolution ratio (0 if not attempted)")]
     source_format: Literal["llh", "xyz", "enu", "nmea"]
 
 
@@ -127,25 +127,25 @@ class DeckState(Message, kw_only=True):
     All positions NED about the RTK origin. ``sample_time_s`` is the time the estimate refers to."""
 
     valid: Annotated[bool, _doc("True when the estimate rests on fresh RTK data")]
-    north_m: f("Deck centre north, NED (Kalman estimate)", "m")
-    east_m: f("Deck centre east, NED (Kalman estimate)", "m")
-    down_m: f("Deck centre down, NED (Kalman estimate, no lag)", "m")
-    vn_mps: f("Deck velocity north, NED", "m/s")
-    ve_mps: f("Deck velocity east, NED", "m/s")
-    vd_mps: f("Deck velocity down, NED (heave rate, positive = deck falling)", "m/s")
-    down_filtered_m: f("Deck down through the thesis's first-order wave filter 1/(T s + 1), NED", "m")
-    mean_down_m: f("Slowly varying mean deck down (heave removed), NED", "m")
-    heave_up_m: f("Heave: deck height above its mean, up positive", "m")
-    heave_sigma_m: f("Running standard deviation of heave", "m")
-    heading_rad: f("Ship course over ground, NED, 0 = north, clockwise positive", "rad")
-    speed_mps: f("Ship horizontal speed over ground", "m/s")
-    forecast_step_s: f("Spacing of forecast_down_m samples", "s") = DECK_FORECAST_STEP_S
+    north_m: Annotated[float, M("Deck centre north, NED (Kalman estimate)", "m")]
+    east_m: Annotated[float, M("Deck centre east, NED (Kalman estimate)", "m")]
+    down_m: Annotated[float, M("Deck centre down, NED (Kalman estimate, no lag)", "m")]
+    vn_mps: Annotated[float, M("Deck velocity north, NED", "m/s")]
+    ve_mps: Annotated[float, M("Deck velocity east, NED", "m/s")]
+    vd_mps: Annotated[float, M("Deck velocity down, NED (heave rate, positive = deck falling)", "m/s")]
+    down_filtered_m: Annotated[float, M("Deck down through the thesis's first-order wave filter 1/(T s + 1), NED", "m")]
+    mean_down_m: Annotated[float, M("Slowly varying mean deck down (heave removed), NED", "m")]
+    heave_up_m: Annotated[float, M("Heave: deck height above its mean, up positive", "m")]
+    heave_sigma_m: Annotated[float, M("Running standard deviation of heave", "m")]
+    heading_rad: Annotated[float, M("Ship course over ground, NED, 0 = north, clockwise positive", "rad")]
+    speed_mps: Annotated[float, M("Ship horizontal speed over ground", "m/s")]
+    forecast_step_s: Annotated[float, M("Spacing of forecast_down_m samples", "s")] = DECK_FORECAST_STEP_S
     forecast_down_m: Annotated[
         list[float], _doc("Predicted deck down at sample_time_s + k*forecast_step_s, k = 0.., NED, m", unit="m")
     ] = []
     rtk_fix: RtkFix = "none"
-    rtk_age_s: f("Time since the last platform RTK sample at stamp_s", "s") = 0.0
-    sd_pos_m: f("Estimated standard deviation of horizontal position", "m") = 0.0
+    rtk_age_s: Annotated[float, M("Time since the last platform RTK sample at stamp_s", "s")] = 0.0
+    sd_pos_m: Annotated[float, M("Estimated standard deviation of horizontal position", "m")] = 0.0
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -157,16 +157,16 @@ class AutopilotOdometry(Message, kw_only=True):
 
     Position/velocity in the **autopilot local NED** frame (EKF origin), attitude ZYX Euler NED->body."""
 
-    time_boot_s: f("Autopilot time since boot of the sample", "s")
-    north_m: f("LOCAL_POSITION_NED x, autopilot local NED", "m")
-    east_m: f("LOCAL_POSITION_NED y, autopilot local NED", "m")
-    down_m: f("LOCAL_POSITION_NED z, autopilot local NED", "m")
-    vn_mps: f("Velocity north, autopilot local NED", "m/s")
-    ve_mps: f("Velocity east, autopilot local NED", "m/s")
-    vd_mps: f("Velocity down, autopilot local NED", "m/s")
-    roll_rad: f("Roll, ZYX Euler NED->body FRD", "rad")
-    pitch_rad: f("Pitch, ZYX Euler NED->body FRD", "rad")
-    yaw_rad: f("Yaw (heading), ZYX Euler NED->body FRD, 0 = north", "rad")
+    time_boot_s: Annotated[float, M("Autopilot time since boot of the sample", "s")]
+    north_m: Annotated[float, M("LOCAL_POSITION_NED x, autopilot local NED", "m")]
+    east_m: Annotated[float, M("LOCAL_POSITION_NED y, autopilot local NED", "m")]
+    down_m: Annotated[float, M("LOCAL_POSITION_NED z, autopilot local NED", "m")]
+    vn_mps: Annotated[float, M("Velocity north, autopilot local NED", "m/s")]
+    ve_mps: Annotated[float, M("Velocity east, autopilot local NED", "m/s")]
+    vd_mps: Annotated[float, M("Velocity down, autopilot local NED", "m/s")]
+    roll_rad: Annotated[float, M("Roll, ZYX Euler NED->body FRD", "rad")]
+    pitch_rad: Annotated[float, M("Pitch, ZYX Euler NED->body FRD", "rad")]
+    yaw_rad: Annotated[float, M("Yaw (heading), ZYX Euler NED->body FRD, 0 = north", "rad")]
 
 
 LandedState = Literal["undefined", "on_ground", "in_air", "takeoff", "landing"]
@@ -182,13 +182,13 @@ class AutopilotStatus(Message, kw_only=True):
     armed: bool
     system_status: int
     landed_state: LandedState = "undefined"
-    battery_voltage_v: f("Battery voltage", "V") = 0.0
-    battery_remaining_pct: f("Battery remaining, -1 unknown", "%") = -1.0
-    lat_deg: f("GLOBAL_POSITION_INT latitude", "deg") = 0.0
-    lon_deg: f("GLOBAL_POSITION_INT longitude", "deg") = 0.0
-    alt_amsl_m: f("GLOBAL_POSITION_INT altitude above mean sea level", "m") = 0.0
-    relative_alt_m: f("GLOBAL_POSITION_INT altitude above home", "m") = 0.0
-    heartbeat_age_s: f("Seconds since the last autopilot HEARTBEAT", "s") = 0.0
+    battery_voltage_v: Annotated[float, M("Battery voltage", "V")] = 0.0
+    battery_remaining_pct: Annotated[float, M("Battery remaining, -1 unknown", "%")] = -1.0
+    lat_deg: Annotated[float, M("GLOBAL_POSITION_INT latitude", "deg")] = 0.0
+    lon_deg: Annotated[float, M("GLOBAL_POSITION_INT longitude", "deg")] = 0.0
+    alt_amsl_m: Annotated[float, M("GLOBAL_POSITION_INT altitude above mean sea level", "m")] = 0.0
+    relative_alt_m: Annotated[float, M("GLOBAL_POSITION_INT altitude above home", "m")] = 0.0
+    heartbeat_age_s: Annotated[float, M("Seconds since the last autopilot HEARTBEAT", "s")] = 0.0
     forwarding: Annotated[bool, _doc("The gateway is forwarding controller setpoints now")] = False
     hold_reason: Annotated[str, _doc("Why the gateway is not forwarding (empty when forwarding)")] = ""
     setpoints_sent: int = 0
@@ -203,7 +203,7 @@ class AutopilotCommand(Message, kw_only=True):
     id: str
     action: AutopilotAction
     mode: Annotated[str, _doc("Mode name for set_mode (GUIDED, LOITER, RTL, LAND, BRAKE, STABILIZE)")] = ""
-    altitude_m: f("Takeoff altitude above home (takeoff only)", "m") = 0.0
+    altitude_m: Annotated[float, M("Takeoff altitude above home (takeoff only)", "m")] = 0.0
 
 
 class CommandResult(Message, kw_only=True):
@@ -227,15 +227,15 @@ class VelocityCommand(Message, kw_only=True):
     Velocities in NED (the autopilot's local NED has the same axes). ``yaw_rad`` is the heading to hold."""
 
     engaged: Annotated[bool, _doc("False: the controller is idle and this setpoint must not be flown")]
-    vn_mps: f("Velocity north, NED", "m/s")
-    ve_mps: f("Velocity east, NED", "m/s")
-    vd_mps: f("Velocity down, NED (positive = descend)", "m/s")
-    yaw_rad: f("Heading to hold, NED, 0 = north", "rad")
-    err_north_m: f("Deck centre minus vehicle, north, NED", "m") = 0.0
-    err_east_m: f("Deck centre minus vehicle, east, NED", "m") = 0.0
-    horizontal_error_m: f("Horizontal distance vehicle - deck centre", "m") = 0.0
-    height_above_deck_m: f("Vehicle height above the deck (deck down - vehicle down)", "m") = 0.0
-    height_ref_m: f("Height above the deck the controller is tracking", "m") = 0.0
+    vn_mps: Annotated[float, M("Velocity north, NED", "m/s")]
+    ve_mps: Annotated[float, M("Velocity east, NED", "m/s")]
+    vd_mps: Annotated[float, M("Velocity down, NED (positive = descend)", "m/s")]
+    yaw_rad: Annotated[float, M("Heading to hold, NED, 0 = north", "rad")]
+    err_north_m: Annotated[float, M("Deck centre minus vehicle, north, NED", "m")] = 0.0
+    err_east_m: Annotated[float, M("Deck centre minus vehicle, east, NED", "m")] = 0.0
+    horizontal_error_m: Annotated[float, M("Horizontal distance vehicle - deck centre", "m")] = 0.0
+    height_above_deck_m: Annotated[float, M("Vehicle height above the deck (deck down - vehicle down)", "m")] = 0.0
+    height_ref_m: Annotated[float, M("Height above the deck the controller is tracking", "m")] = 0.0
     vehicle_source: Literal["rtk", "autopilot", "none"] = "none"
 
 
@@ -252,7 +252,7 @@ class FsmState(Message, kw_only=True):
     on ``deckland/<v>/fsm/state``."""
 
     state: FsmStateName
-    time_in_state_s: f("Time since entering the state", "s")
+    time_in_state_s: Annotated[float, M("Time since entering the state", "s")]
     land_requested: bool
     land_permission: bool
     permission_policy: str
@@ -262,12 +262,12 @@ class FsmState(Message, kw_only=True):
     data_ok: Annotated[bool, _doc("Deck and vehicle data fresh and RTK fixed")]
     # reference for the controller
     engaged: Annotated[bool, _doc("Controller should fly (velocity control)")]
-    height_ref_m: f("Height above the deck to hold", "m")
-    descent_rate_mps: f("Rate at which the FSM lowers height_ref_m (feedforward), positive down", "m/s")
+    height_ref_m: Annotated[float, M("Height above the deck to hold", "m")]
+    descent_rate_mps: Annotated[float, M("Rate at which the FSM lowers height_ref_m (feedforward), positive down", "m/s")]
     use_filtered_deck: Annotated[bool, _doc("Track the wave-filtered deck height (high) or the raw one (low)")]
     touchdown: Annotated[bool, _doc("Final push onto the deck: track deck velocity, descend at descent_rate")] = False
-    horizontal_error_m: f("Horizontal distance vehicle - deck centre", "m") = 0.0
-    height_above_deck_m: f("Vehicle height above the deck", "m") = 0.0
+    horizontal_error_m: Annotated[float, M("Horizontal distance vehicle - deck centre", "m")] = 0.0
+    height_above_deck_m: Annotated[float, M("Vehicle height above the deck", "m")] = 0.0
     in_large_cylinder: bool = False
     in_small_cylinder: bool = False
 
@@ -292,44 +292,44 @@ ContactOutcome = Literal["landed", "hard_landing", "missed_deck", "crashed"]
 class SimTruth(Message, kw_only=True):
     """Ground truth from the simulator, ~20 Hz, on ``deckland/sim/truth``. NED about the RTK origin."""
 
-    sim_time_s: f("Simulated time since the sim started", "s")
-    vehicle_north_m: f("Vehicle centre of mass north, NED", "m")
-    vehicle_east_m: f("Vehicle centre of mass east, NED", "m")
-    vehicle_down_m: f("Vehicle centre of mass down, NED", "m")
-    vehicle_vn_mps: f("Vehicle velocity north, NED", "m/s")
-    vehicle_ve_mps: f("Vehicle velocity east, NED", "m/s")
-    vehicle_vd_mps: f("Vehicle velocity down, NED", "m/s")
-    vehicle_roll_rad: f("Vehicle roll, ZYX Euler", "rad")
-    vehicle_pitch_rad: f("Vehicle pitch, ZYX Euler", "rad")
-    vehicle_yaw_rad: f("Vehicle yaw, ZYX Euler", "rad")
-    deck_north_m: f("Deck centre north, NED", "m")
-    deck_east_m: f("Deck centre east, NED", "m")
-    deck_down_m: f("Deck centre down, NED", "m")
-    deck_vn_mps: f("Deck velocity north, NED", "m/s")
-    deck_ve_mps: f("Deck velocity east, NED", "m/s")
-    deck_vd_mps: f("Deck velocity down, NED", "m/s")
-    deck_roll_rad: f("Deck roll", "rad")
-    deck_pitch_rad: f("Deck pitch", "rad")
-    ship_heading_rad: f("Ship heading, NED", "rad")
-    wind_n_mps: f("Wind at the vehicle (mean + gust) toward north, NED", "m/s")
-    wind_e_mps: f("Wind at the vehicle toward east, NED", "m/s")
-    wind_d_mps: f("Wind at the vehicle toward down, NED", "m/s")
+    sim_time_s: Annotated[float, M("Simulated time since the sim started", "s")]
+    vehicle_north_m: Annotated[float, M("Vehicle centre of mass north, NED", "m")]
+    vehicle_east_m: Annotated[float, M("Vehicle centre of mass east, NED", "m")]
+    vehicle_down_m: Annotated[float, M("Vehicle centre of mass down, NED", "m")]
+    vehicle_vn_mps: Annotated[float, M("Vehicle velocity north, NED", "m/s")]
+    vehicle_ve_mps: Annotated[float, M("Vehicle velocity east, NED", "m/s")]
+    vehicle_vd_mps: Annotated[float, M("Vehicle velocity down, NED", "m/s")]
+    vehicle_roll_rad: Annotated[float, M("Vehicle roll, ZYX Euler", "rad")]
+    vehicle_pitch_rad: Annotated[float, M("Vehicle pitch, ZYX Euler", "rad")]
+    vehicle_yaw_rad: Annotated[float, M("Vehicle yaw, ZYX Euler", "rad")]
+    deck_north_m: Annotated[float, M("Deck centre north, NED", "m")]
+    deck_east_m: Annotated[float, M("Deck centre east, NED", "m")]
+    deck_down_m: Annotated[float, M("Deck centre down, NED", "m")]
+    deck_vn_mps: Annotated[float, M("Deck velocity north, NED", "m/s")]
+    deck_ve_mps: Annotated[float, M("Deck velocity east, NED", "m/s")]
+    deck_vd_mps: Annotated[float, M("Deck velocity down, NED", "m/s")]
+    deck_roll_rad: Annotated[float, M("Deck roll", "rad")]
+    deck_pitch_rad: Annotated[float, M("Deck pitch", "rad")]
+    ship_heading_rad: Annotated[float, M("Ship heading, NED", "rad")]
+    wind_n_mps: Annotated[float, M("Wind at the vehicle (mean + gust) toward north, NED", "m/s")]
+    wind_e_mps: Annotated[float, M("Wind at the vehicle toward east, NED", "m/s")]
+    wind_d_mps: Annotated[float, M("Wind at the vehicle toward down, NED", "m/s")]
     sea_state: int
     armed: bool
     mode: str
     on_deck: Annotated[bool, _doc("The vehicle rests on the deck")]
-    deck_radius_m: f("Radius of the landing deck", "m")
+    deck_radius_m: Annotated[float, M("Radius of the landing deck", "m")]
 
 
 class ContactEvent(Message, kw_only=True):
     """First contact of the vehicle with the deck or the sea after takeoff, on ``deckland/sim/contact``."""
 
-    sim_time_s: f("Simulated time of contact", "s")
+    sim_time_s: Annotated[float, M("Simulated time of contact", "s")]
     outcome: ContactOutcome
-    touchdown_error_m: f("Horizontal distance from the deck centre at contact", "m")
-    touchdown_rel_vz_mps: f("Closing speed vehicle - deck at contact, positive = approaching", "m/s")
-    deck_tilt_rad: f("Deck tilt from horizontal at contact", "rad")
-    vehicle_tilt_rad: f("Vehicle tilt from horizontal at contact", "rad")
+    touchdown_error_m: Annotated[float, M("Horizontal distance from the deck centre at contact", "m")]
+    touchdown_rel_vz_mps: Annotated[float, M("Closing speed vehicle - deck at contact, positive = approaching", "m/s")]
+    deck_tilt_rad: Annotated[float, M("Deck tilt from horizontal at contact", "rad")]
+    vehicle_tilt_rad: Annotated[float, M("Vehicle tilt from horizontal at contact", "rad")]
     detail: str = ""
 
 

@@ -45,7 +45,7 @@ def Bool(description: str) -> Any:  # noqa: N802
 
 
 def Choice(description: str, *choices: str) -> Any:  # noqa: N802
-    return Annotated[Literal[choices], msgspec.Meta(description=description)]  # type: ignore[valid-type]
+    return Annotated[Literal[choices], msgspec.Meta(description=description)]
 
 
 def Text(description: str) -> Any:  # noqa: N802

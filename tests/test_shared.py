@@ -5,7 +5,6 @@ from __future__ import annotations
 import time
 
 import pytest
-
 from deckland.shared import keys
 from deckland.shared.codec import DecodeError, decode, encode, json_schema
 from deckland.shared.messages import TOPIC_SCHEMAS, FsmState, OperatorCommand, RtkSolution, schema_for_key
