@@ -1,0 +1,307 @@
+"""Deck-relative velocity controller: pure core, no I/O, no clock reads.
+
+Frames: NED about the RTK origin (vehicle RTK, deck). The autopilot's odometry is in its local NED about the EKF
+origin (same axes, other origin): while both are fresh the controller estimates ``offset = rtk - odometry`` and, when
+the RTK is stale, flies on ``odometry + offset``. Output velocities are NED (the autopilot's local NED has the same
+axes).
+
+Control laws (thesis sec 4.2 with its fixes):
+
+- altitude: ``vd = ff + Kp e + I + Kd (ref_rate - vd_vehicle)``, ``e = down_ref - down_vehicle`` with
+  ``down_ref = deck down (filtered when use_filtered_deck) - height_ref``; ``ff = ref_rate`` = the FSM's descent rate
+  (+ the deck's heave rate when tracking the raw deck); back-calculation anti-windup
+  ``dI/dt = Ki e + (vd_sat - vd) / Tt`` against every limit that applies (incl. the safety "no descent" ones).
+- horizontal (north, east): ``v = v_deck + Kp e + I + Kd (v_deck - v_vehicle)``, ``e = deck - vehicle``, the integral
+  accumulates (``I += Ki e dt``) and is clamped; the vector is saturated to ``max_horizontal_mps``.
+- touchdown: ``vd = deck vd + descent_rate`` (relative descent), horizontal tracking continues.
+
+Safety (checked every step): FSM stale -> hold the current height above the deck, never descend relative to it;
+deck stale/invalid -> hold the absolute altitude, follow the deck's last velocity for ``deck_loss_follow_s``, never
+descend; no fresh vehicle position -> zero velocity; FSM not engaged (or never heard) -> ``engaged=False``, zeros.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from deckland.shared.messages import AutopilotOdometry, DeckState, FsmState, RtkSolution, VelocityCommand
+
+from .params import ControllerParams
+
+FIX_RANK: dict[str, int] = {"fix": 6, "float": 5, "ppp": 4, "dgps": 3, "sbas": 2, "single": 1, "dr": 0, "none": -1}
+
+
+@dataclass
+class ControllerInputs:
+    """The latest message of each input (None: never received, or dropped by the adapter as too old)."""
+
+    fsm: FsmState | None = None
+    deck: DeckState | None = None
+    rtk: RtkSolution | None = None
+    odometry: AutopilotOdometry | None = None
+
+
+def _wrap_pi(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class AltitudePid:
+    """PID with feedforward, output limits and back-calculation anti-windup (integral term in m/s)."""
+
+    def __init__(self) -> None:
+        self.integral = 0.0
+
+    def reset(self) -> None:
+        self.integral = 0.0
+
+    def step(self, p: ControllerParams, err: float, err_rate: float, ff: float, dt: float,
+             lo: float, hi: float, integrate: bool = True) -> tuple[float, float]:
+        """Returns (saturated output, unsaturated output)."""
+        u = ff + p.kp_alt * err + self.integral + p.kd_alt * err_rate
+        u_sat = min(max(u, lo), hi)
+        if integrate and p.ki_alt > 0.0:
+            self.integral += dt * (p.ki_alt * err + (u_sat - u) / p.antiwindup_tt_s)
+            self.integral = min(max(self.integral, -p.max_integral_alt_mps), p.max_integral_alt_mps)
+        elif p.ki_alt <= 0.0:
+            self.integral = 0.0
+        return u_sat, u
+
+
+class HorizontalPid:
+    """PI on position error + P on velocity error + feedforward, per axis; accumulating clamped integral."""
+
+    def __init__(self) -> None:
+        self.integral = np.zeros(2)
+
+    def reset(self) -> None:
+        self.integral = np.zeros(2)
+
+    def step(self, p: ControllerParams, err: np.ndarray, err_rate: np.ndarray, ff: np.ndarray, dt: float,
+             integrate: bool = True) -> np.ndarray:
+        if integrate:
+            self.integral = np.clip(self.integral + p.ki_horizontal * err * dt,
+                                    -p.max_integral_horizontal_mps, p.max_integral_horizontal_mps)
+        if p.ki_horizontal <= 0.0:
+            self.integral = np.zeros(2)
+        return ff + p.kp_horizontal * err + self.integral + p.kd_horizontal * err_rate
+
+
+def forecast_rate(deck: DeckState, at_s: float) -> float | None:
+    """The deck's down rate ``at_s`` after ``deck.sample_time_s`` from its forecast (None without a usable one)."""
+    fc, step = deck.forecast_down_m, deck.forecast_step_s
+    if len(fc) < 2 or step <= 0.0:
+        return None
+    k = min(max(round(at_s / step - 0.5), 0), len(fc) - 2)
+    return (fc[k + 1] - fc[k]) / step
+
+
+def saturate_horizontal(v: np.ndarray, limit: float) -> np.ndarray:
+    n = float(np.hypot(v[0], v[1]))
+    return v * (limit / n) if n > limit else v
+
+
+@dataclass
+class _Vehicle:
+    pos: np.ndarray
+    vel: np.ndarray
+    source: str  # "rtk" | "autopilot"
+
+
+class Controller:
+    """``step(inputs, now) -> VelocityCommand``; holds the PID states, the odometry offset and the safety latches."""
+
+    def __init__(self, params: ControllerParams) -> None:
+        self.params = params
+        self.alt = AltitudePid()
+        self.hor = HorizontalPid()
+        self.offset_ned: np.ndarray | None = None  # RTK NED - autopilot local NED
+        self._offset_t: float | None = None
+        self._last_now: float | None = None
+        self._engaged = False
+        self._fsm_seen: FsmState | None = None
+        self._yaw_hold: float | None = None
+        self._last_deck: DeckState | None = None
+        self._fsm_hold_height: float | None = None  # latched height above the deck while the FSM is stale
+        self._deck_hold_down: float | None = None  # latched absolute down while the deck is lost
+        self.mode = "idle"
+
+    def set_params(self, params: ControllerParams) -> None:
+        self.params = params
+
+    # ------------------------------------------------------------------ vehicle state
+    def _update_offset(self, rtk: RtkSolution, odo: AutopilotOdometry) -> None:
+        if self._offset_t is not None and rtk.sample_time_s <= self._offset_t:
+            return
+        gap = rtk.sample_time_s - odo.sample_time_s
+        if abs(gap) > self.params.odometry_timeout_s:
+            return
+        odo_at = np.array([odo.north_m, odo.east_m, odo.down_m]) + gap * np.array([odo.vn_mps, odo.ve_mps, odo.vd_mps])
+        raw = np.array([rtk.north_m, rtk.east_m, rtk.down_m]) - odo_at
+        tau = self.params.offset_time_constant_s
+        if self.offset_ned is None or self._offset_t is None or tau <= 0.0:
+            self.offset_ned = raw
+        else:
+            a = 1.0 - math.exp(-(rtk.sample_time_s - self._offset_t) / tau)
+            self.offset_ned = self.offset_ned + a * (raw - self.offset_ned)
+        self._offset_t = rtk.sample_time_s
+
+    def _vehicle(self, inp: ControllerInputs, now: float) -> _Vehicle | None:
+        p = self.params
+        rtk, odo = inp.rtk, inp.odometry
+        rtk_ok = (rtk is not None and now - rtk.sample_time_s <= p.rtk_timeout_s
+                  and FIX_RANK[rtk.fix] >= FIX_RANK[p.min_vehicle_fix])
+        odo_ok = odo is not None and now - odo.sample_time_s <= p.odometry_timeout_s
+        odo_vel = np.array([odo.vn_mps, odo.ve_mps, odo.vd_mps]) if odo_ok and odo is not None else None
+        if rtk_ok and odo_ok and rtk is not None and odo is not None:
+            self._update_offset(rtk, odo)
+        if rtk_ok and rtk is not None:
+            if odo_vel is not None:
+                vel = odo_vel
+            elif rtk.has_velocity:
+                vel = np.array([rtk.vn_mps, rtk.ve_mps, rtk.vd_mps])
+            else:
+                vel = np.zeros(3)
+            lag = min(max(now - rtk.sample_time_s, 0.0), p.rtk_timeout_s)
+            return _Vehicle(np.array([rtk.north_m, rtk.east_m, rtk.down_m]) + vel * lag, vel, "rtk")
+        if odo_ok and odo is not None and odo_vel is not None and self.offset_ned is not None:
+            lag = min(max(now - odo.sample_time_s, 0.0), p.odometry_timeout_s)
+            pos = np.array([odo.north_m, odo.east_m, odo.down_m]) + self.offset_ned + odo_vel * lag
+            return _Vehicle(pos, odo_vel, "autopilot")
+        return None
+
+    # ------------------------------------------------------------------ helpers
+    def _yaw(self, inp: ControllerInputs) -> float:
+        p = self.params
+        if p.yaw_mode == "ship" and self._last_deck is not None:
+            return _wrap_pi(self._last_deck.heading_rad)
+        if p.yaw_mode == "hold" and self._yaw_hold is not None:
+            return self._yaw_hold
+        return _wrap_pi(math.radians(p.yaw_fixed_deg))
+
+    def _deck_rate(self, deck: DeckState, now: float) -> float:
+        """Deck heave rate to feed forward: from the forecast ``heave_lead_s`` ahead (the autopilot's velocity loop
+        lags), else the current estimate."""
+        if self.params.heave_lead_s > 0.0:
+            r = forecast_rate(deck, max(now - deck.sample_time_s, 0.0) + self.params.heave_lead_s)
+            if r is not None:
+                return r
+        return deck.vd_mps
+
+    def _idle(self, now: float, inp: ControllerInputs, mode: str, engaged: bool, source: str = "none") -> VelocityCommand:
+        self.mode = mode
+        self.alt.reset()
+        self.hor.reset()
+        return VelocityCommand(stamp_s=now, sample_time_s=now, engaged=engaged, vn_mps=0.0, ve_mps=0.0, vd_mps=0.0,
+                               yaw_rad=self._yaw(inp), vehicle_source=source)  # type: ignore[arg-type]
+
+    # ------------------------------------------------------------------ step
+    def step(self, inp: ControllerInputs, now: float) -> VelocityCommand:
+        p = self.params
+        dt = 0.0 if self._last_now is None else min(max(now - self._last_now, 0.0), p.max_dt_s)
+        self._last_now = now
+
+        fsm = inp.fsm
+        fsm_fresh = fsm is not None and now - fsm.stamp_s <= p.fsm_timeout_s
+        if fsm_fresh and fsm is not None:
+            self._fsm_seen = fsm
+        deck = inp.deck
+        deck_fresh = deck is not None and deck.valid and now - deck.sample_time_s <= p.deck_timeout_s
+        if deck_fresh:
+            self._last_deck = deck
+        veh = self._vehicle(inp, now)
+
+        # engagement: a fresh FSM decides; a stale one keeps the last decision (hold, never descend)
+        last = self._fsm_seen
+        engaged = last is not None and last.engaged
+        if engaged and not self._engaged:
+            self.alt.reset()
+            self.hor.reset()
+            odo = inp.odometry
+            self._yaw_hold = _wrap_pi(odo.yaw_rad) if odo is not None else None
+        self._engaged = engaged
+        if last is None:
+            self._fsm_hold_height = self._deck_hold_down = None
+            return self._idle(now, inp, "idle (no fsm state)", False)
+        if not engaged:
+            self._fsm_hold_height = self._deck_hold_down = None
+            return self._idle(now, inp, "idle", False)
+        if veh is None:
+            return self._idle(now, inp, "no vehicle position: zero velocity", True)
+
+        vd_lo, vd_hi = -p.max_ascent_mps, p.max_descent_mps
+        flags: list[str] = []
+
+        # ---------------- target (deck) horizontal and the deck's down
+        ref_deck = self._last_deck if deck_fresh else None
+        if ref_deck is not None:
+            self._deck_hold_down = None
+            lead = min(max(now - ref_deck.sample_time_s, 0.0), p.deck_timeout_s)
+            t_ne = np.array([ref_deck.north_m + ref_deck.vn_mps * lead, ref_deck.east_m + ref_deck.ve_mps * lead])
+            v_t = np.array([ref_deck.vn_mps, ref_deck.ve_mps])
+            deck_down_raw = ref_deck.down_m + ref_deck.vd_mps * lead
+        else:
+            flags.append("deck lost")
+            lost = self._last_deck
+            if lost is not None:
+                since = max(now - lost.sample_time_s, 0.0)
+                follow = min(since, p.deck_loss_follow_s)
+                t_ne = np.array([lost.north_m + lost.vn_mps * follow, lost.east_m + lost.ve_mps * follow])
+                v_t = np.array([lost.vn_mps, lost.ve_mps]) if since < p.deck_loss_follow_s else np.zeros(2)
+                deck_down_raw = lost.down_m
+            else:  # never had a deck: hold where we are
+                t_ne = veh.pos[:2].copy()
+                v_t = np.zeros(2)
+                deck_down_raw = None
+            if self._deck_hold_down is None:
+                self._deck_hold_down = float(veh.pos[2])
+
+        # ---------------- vertical reference
+        touchdown = False
+        if self._deck_hold_down is not None:
+            z_ref, ff_z = self._deck_hold_down, 0.0
+            vd_hi = min(vd_hi, 0.0)  # never descend without the deck
+            height_ref = (deck_down_raw - z_ref) if deck_down_raw is not None else 0.0
+            if not fsm_fresh:
+                flags.append("fsm stale")
+        else:
+            assert ref_deck is not None and deck_down_raw is not None
+            use_filtered = last.use_filtered_deck
+            deck_ref = ref_deck.down_filtered_m if use_filtered else deck_down_raw
+            deck_rate = self._deck_rate(ref_deck, now) if (not use_filtered and p.deck_vd_feedforward) else 0.0
+            if fsm_fresh:
+                self._fsm_hold_height = None
+                height_ref, rate = last.height_ref_m, last.descent_rate_mps
+                touchdown = last.touchdown
+            else:
+                flags.append("fsm stale")
+                if self._fsm_hold_height is None:
+                    self._fsm_hold_height = float(deck_ref - veh.pos[2])
+                height_ref, rate = self._fsm_hold_height, 0.0
+                vd_hi = min(vd_hi, deck_rate)  # no descent relative to the tracked deck
+            z_ref = deck_ref - height_ref
+            ff_z = rate + deck_rate
+
+        # ---------------- horizontal law
+        err_ne = t_ne - veh.pos[:2]
+        ff_ne = v_t if p.deck_velocity_feedforward else np.zeros(2)
+        v_ne = saturate_horizontal(self.hor.step(p, err_ne, v_t - veh.vel[:2], ff_ne, dt), p.max_horizontal_mps)
+
+        # ---------------- vertical law
+        if touchdown:
+            assert ref_deck is not None
+            vd = min(max(self._deck_rate(ref_deck, now) + last.descent_rate_mps, vd_lo), vd_hi)
+            err_z = z_ref - float(veh.pos[2])
+            self.mode = "touchdown"
+        else:
+            err_z = z_ref - float(veh.pos[2])
+            vd, _ = self.alt.step(p, err_z, ff_z - float(veh.vel[2]), ff_z, dt, vd_lo, vd_hi)
+            self.mode = "track" if not flags else "hold: " + ", ".join(flags)
+
+        hab = (deck_down_raw - float(veh.pos[2])) if deck_down_raw is not None else 0.0
+        return VelocityCommand(
+            stamp_s=now, sample_time_s=now, engaged=True, vn_mps=float(v_ne[0]), ve_mps=float(v_ne[1]),
+            vd_mps=float(vd), yaw_rad=self._yaw(inp), err_north_m=float(err_ne[0]), err_east_m=float(err_ne[1]),
+            horizontal_error_m=float(np.hypot(err_ne[0], err_ne[1])), height_above_deck_m=float(hab),
+            height_ref_m=float(height_ref), vehicle_source=veh.source)  # type: ignore[arg-type]

@@ -1,0 +1,62 @@
+"""Parameters of the deck-relative velocity controller. Frames: NED about the RTK origin.
+
+Default gains
+-------------
+Tuned for a vehicle that behaves like ArduCopter in GUIDED velocity control: velocity loop ~ first order with time
+constant 0.47 s plus 0.39 s transport delay, acceleration limited to 2.5 m/s^2 horizontally and 1 m/s^2 vertically
+(tests/test_controller.py flies the defaults on that plant). With ~0.9 s of lag in the loop the position loop must stay
+slow (crossover ~0.6 rad/s) and well damped; the velocity-error gain supplies the damping and the integrals only
+remove slow biases (the autopilot's own velocity loop already rejects wind):
+
+- horizontal: Kp 0.8 1/s, Ki 0.01 1/s^2, Kd 0.8 (velocity-error gain) + the deck's velocity as feedforward;
+- altitude:  Kp 0.6 1/s, Ki 0.01 1/s^2, Kd 0.4 (relative vertical velocity), back-calculation anti-windup (Tt 1 s),
+  and the deck's heave rate 0.6 s ahead (from the estimator's forecast) as feedforward, which makes up for the
+  autopilot's lag (raw-deck heave tracking error, 0.8 m heave at 8 s: 0.32 m rms without the lead, 0.01 m with it).
+
+Measured on that plant (5 m horizontal step / 3 m climb): defaults 3 % / 4 % overshoot, settled (5 %) in ~5 s; the
+thesis's simulation gains (z 1.3/0.3/0.7, x 0.87/0.06/0.79) 12 % / 41 % overshoot, 21 s to settle horizontally, and
+the altitude overshoot grows to 0.9 m per 1 m step with 0.8 s delay (the 2019 simulator had no lag: that is why they
+were marginal in the field); the field gains (x,y 0.2/0.01/0.2, z 0.4/0.01/0) 17 % overshoot and 40 s to settle.
+Any set can be loaded live (ParamUpdate on ``deckland/<v>/params/controller/set``).
+"""
+
+from __future__ import annotations
+
+from deckland.shared.params import Bool, Choice, Float, Params
+
+
+class ControllerParams(Params, kw_only=True):
+    rate_hz: Float("Hz", 20.0, 100.0, "VelocityCommand publish rate (read at start)") = 25.0
+    # altitude PID (error = reference down - vehicle down, output = vd)
+    kp_alt: Float("1/s", 0.0, 10.0, "Altitude PID proportional gain") = 0.6
+    ki_alt: Float("1/s^2", 0.0, 5.0, "Altitude PID integral gain") = 0.01
+    kd_alt: Float("1", 0.0, 5.0, "Altitude PID derivative gain (on the reference-minus-vehicle vertical velocity)") = 0.4
+    antiwindup_tt_s: Float("s", 0.01, 100.0, "Back-calculation tracking time of the altitude integrator") = 1.0
+    max_integral_alt_mps: Float("m/s", 0.0, 5.0, "Clamp of the altitude integral term") = 1.0
+    # horizontal PI + P on velocity error + target velocity feedforward (same gains on north and east)
+    kp_horizontal: Float("1/s", 0.0, 10.0, "Horizontal proportional gain on position error") = 0.8
+    ki_horizontal: Float("1/s^2", 0.0, 5.0, "Horizontal integral gain on position error") = 0.01
+    kd_horizontal: Float("1", 0.0, 5.0, "Horizontal gain on velocity error (deck minus vehicle)") = 0.8
+    max_integral_horizontal_mps: Float("m/s", 0.0, 10.0, "Clamp of each horizontal integral term") = 2.0
+    deck_velocity_feedforward: Bool("Feed the deck's horizontal velocity forward") = True
+    deck_vd_feedforward: Bool("Feed the deck's heave rate forward when tracking the raw (unfiltered) deck") = True
+    heave_lead_s: Float("s", 0.0, 3.0, "Feed forward the deck's heave rate this far ahead (from DeckState's "
+                        "forecast) to make up for the autopilot's velocity-loop lag; 0: the current rate") = 0.6
+    # output limits (thesis Table 6.7)
+    max_ascent_mps: Float("m/s", 0.1, 10.0, "Largest climb rate commanded") = 4.0
+    max_descent_mps: Float("m/s", 0.1, 10.0, "Largest descent rate commanded") = 2.5
+    max_horizontal_mps: Float("m/s", 0.1, 30.0, "Largest horizontal speed commanded (vector norm)") = 10.0
+    # heading
+    yaw_mode: Choice("Heading to hold: fixed (yaw_fixed_deg), ship (deck heading), hold (heading at engagement)",
+                     "fixed", "ship", "hold") = "fixed"
+    yaw_fixed_deg: Float("deg", -360.0, 360.0, "Heading held in yaw_mode fixed, NED, 0 = north") = 0.0
+    # freshness and safety
+    fsm_timeout_s: Float("s", 0.05, 10.0, "FsmState older than this: hold the height above the deck, no descent") = 0.5
+    deck_timeout_s: Float("s", 0.05, 10.0, "DeckState older than this (or invalid): hold altitude, no descent") = 0.5
+    rtk_timeout_s: Float("s", 0.05, 10.0, "Vehicle RTK older than this: fall back to autopilot odometry") = 0.5
+    odometry_timeout_s: Float("s", 0.05, 10.0, "Autopilot odometry older than this is not used") = 0.5
+    min_vehicle_fix: Choice("Worst vehicle RTK fix used as the primary position", "fix", "float") = "fix"
+    deck_loss_follow_s: Float("s", 0.0, 60.0, "After losing the deck, follow its last velocity this long") = 5.0
+    offset_time_constant_s: Float("s", 0.0, 600.0, "Smoothing of the RTK - autopilot local NED offset "
+                                  "(0: take each new estimate)") = 5.0
+    max_dt_s: Float("s", 0.01, 2.0, "Longest step integrated by the PID (longer gaps are clamped)") = 0.2

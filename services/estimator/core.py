@@ -1,0 +1,341 @@
+"""Platform (deck) estimator: pure core, no I/O, no clock reads.
+
+Frames: NED about the RTK origin. Times: ``sample_time_s`` of the solutions (GNSS epoch, UNIX seconds) and the
+``now`` given to :meth:`PlatformEstimator.step`; the estimate is predicted from the last epoch to ``now``
+(latency compensation).
+
+Models
+------
+- Horizontal: constant velocity per axis, state ``[n, e, vn, ve]``, white acceleration noise of density
+  ``q_horizontal_m2ps3`` (the ship's turns and surge/sway are this noise). Measurements: position (and velocity when
+  the solution has it), noise from the solution's sd columns.
+- Vertical: ``down = mean_down - heave_up``; state ``[mean_down, heave_up, heave_up_rate]``. The mean is a random walk;
+  the heave a damped second-order oscillator ``h'' = -w0^2 h - 2 zeta w0 h' + w`` driven by white noise sized so its
+  stationary sigma matches the running heave sigma (``q = 4 zeta w0^3 sigma^2``). ``w0`` is estimated online from the
+  heave estimate's zero crossings (hysteresis band, interpolated crossing times, smoothed half periods). The filter's
+  state is predicted to ``now`` with the same model, so ``down_m``/``vd_mps`` have no lag, and the oscillator's free
+  response gives ``forecast_down_m`` (the deck's predicted down every 0.25 s for 6 s).
+- The thesis's reference, ``down_filtered_m``: first-order low-pass ``1/(T s + 1)`` on the measured deck down,
+  discretised exactly for a zero-order-held input (``alpha = 1 - exp(-dt/T)``).
+
+Rejected solutions (counted in :attr:`PlatformEstimator.counters`): out-of-order or repeated epochs, fix "none",
+implausible jumps (innovation gate; after ``gate_reset_count`` consecutive gated solutions the filter re-initialises on
+the data, so a real step, e.g. a new RTK fix, is accepted eventually).
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+
+import numpy as np
+from deckland.shared.messages import DECK_FORECAST_LEN, DECK_FORECAST_STEP_S, DeckState, RtkFix, RtkSolution
+
+from .params import EstimatorParams
+
+#: higher = better
+FIX_RANK: dict[str, int] = {"fix": 6, "float": 5, "ppp": 4, "dgps": 3, "sbas": 2, "single": 1, "dr": 0, "none": -1}
+
+
+class FirstOrderLowPass:
+    """``y' = (u - y) / T`` discretised exactly for a zero-order-held input: ``y += (1 - exp(-dt/T)) (u - y)``.
+
+    (The thesis used forward Euler, ``alpha = dt/T``, which is only right for dt << T.)"""
+
+    def __init__(self, time_constant_s: float) -> None:
+        if time_constant_s <= 0:
+            raise ValueError("time constant must be positive")
+        self.time_constant_s = time_constant_s
+        self.y: float | None = None
+
+    def alpha(self, dt_s: float) -> float:
+        return 1.0 - math.exp(-max(dt_s, 0.0) / self.time_constant_s)
+
+    def reset(self, value: float) -> None:
+        self.y = value
+
+    def update(self, u: float, dt_s: float) -> float:
+        """Advance by dt_s with the input held at ``u`` over the interval; returns the new output."""
+        if self.y is None:
+            self.y = u
+        else:
+            self.y += self.alpha(dt_s) * (u - self.y)
+        return self.y
+
+
+def oscillator_transition(w0: float, zeta: float, dt: float) -> np.ndarray:
+    """Exact 2x2 transition of ``h'' + 2 zeta w0 h' + w0^2 h = 0`` over dt (underdamped, 0 < zeta < 1)."""
+    sig = zeta * w0
+    wd = w0 * math.sqrt(max(1.0 - zeta * zeta, 1e-9))
+    e = math.exp(-sig * dt)
+    c, s = math.cos(wd * dt), math.sin(wd * dt)
+    return e * np.array([[c + sig / wd * s, s / wd], [-(w0 * w0) / wd * s, c - sig / wd * s]])
+
+
+def _cv_q(q: float, dt: float) -> np.ndarray:
+    return q * np.array([[dt**3 / 3.0, dt**2 / 2.0], [dt**2 / 2.0, dt]])
+
+
+class _Kalman:
+    """Minimal linear Kalman filter with per-component innovation gating."""
+
+    def __init__(self, x: np.ndarray, p: np.ndarray) -> None:
+        self.x = x.astype(float)
+        self.p = p.astype(float)
+
+    def predict(self, f: np.ndarray, q: np.ndarray) -> None:
+        self.x = f @ self.x
+        self.p = f @ self.p @ f.T + q
+        self.p = 0.5 * (self.p + self.p.T)
+
+    def innovation(self, h: np.ndarray, z: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        nu = z - h @ self.x
+        s = h @ self.p @ h.T + r
+        return nu, s
+
+    def correct(self, h: np.ndarray, nu: np.ndarray, s: np.ndarray, r: np.ndarray) -> None:
+        k = self.p @ h.T @ np.linalg.inv(s)
+        self.x = self.x + k @ nu
+        i_kh = np.eye(len(self.x)) - k @ h
+        self.p = i_kh @ self.p @ i_kh.T + k @ r @ k.T  # Joseph form
+        self.p = 0.5 * (self.p + self.p.T)
+
+
+class HeaveFrequencyEstimator:
+    """Heave period from zero crossings of the heave estimate (with hysteresis), smoothed per half period."""
+
+    def __init__(self, period_init_s: float, period_min_s: float, period_max_s: float, gain: float,
+                 hysteresis_m: float) -> None:
+        self.period_s = period_init_s
+        self.period_min_s, self.period_max_s = period_min_s, period_max_s
+        self.gain, self.hysteresis_m = gain, hysteresis_m
+        self._armed_sign = 0  # sign of the last excursion outside the hysteresis band
+        self._prev: tuple[float, float] | None = None  # (t, h)
+        self._last_crossing_s: float | None = None
+        self.crossings = 0
+
+    @property
+    def w0_radps(self) -> float:
+        return 2.0 * math.pi / self.period_s
+
+    def update(self, t: float, h: float) -> None:
+        prev = self._prev
+        self._prev = (t, h)
+        if abs(h) > self.hysteresis_m:
+            sign = 1 if h > 0 else -1
+            if self._armed_sign == 0:
+                self._armed_sign = sign
+                return
+            if sign != self._armed_sign:
+                # crossed from one side of the band to the other: interpolate the zero crossing
+                tc = t
+                if prev is not None and (prev[1] > 0) != (h > 0) and prev[1] != h:
+                    tc = prev[0] + (t - prev[0]) * (0.0 - prev[1]) / (h - prev[1])
+                self._armed_sign = sign
+                if self._last_crossing_s is not None:
+                    half = tc - self._last_crossing_s
+                    if self.period_min_s / 2 <= half <= self.period_max_s / 2:
+                        self.period_s += self.gain * (2.0 * half - self.period_s)
+                        self.period_s = min(max(self.period_s, self.period_min_s), self.period_max_s)
+                        self.crossings += 1
+                self._last_crossing_s = tc
+
+    def reset(self) -> None:
+        self._armed_sign = 0
+        self._prev = None
+        self._last_crossing_s = None
+
+
+class PlatformEstimator:
+    """Deck state from the platform rover's RTK solutions. ``update(solution)`` on every solution,
+    ``step(now) -> DeckState`` at the publish rate."""
+
+    def __init__(self, params: EstimatorParams) -> None:
+        self.params = params
+        self.counters: collections.Counter[str] = collections.Counter()
+        self._lp = FirstOrderLowPass(params.filter_time_constant_s)
+        self._freq = HeaveFrequencyEstimator(params.heave_period_init_s, params.heave_period_min_s,
+                                             params.heave_period_max_s, params.heave_period_gain,
+                                             params.heave_hysteresis_m)
+        self._h: _Kalman | None = None  # horizontal [n, e, vn, ve]
+        self._v: _Kalman | None = None  # vertical [mean_down, heave_up, heave_up_rate]
+        self._t: float | None = None  # epoch of the filter state (last accepted solution)
+        self._last_meas_down = 0.0
+        self._last_fix: RtkFix = "none"
+        self._heave_var = params.heave_sigma_floor_m**2
+        self._heading = 0.0
+        self._gated_in_row = 0
+        self._since_init_s = 0.0
+
+    # ------------------------------------------------------------------ parameters
+    def set_params(self, params: EstimatorParams) -> None:
+        self.params = params
+        self._lp.time_constant_s = params.filter_time_constant_s
+        f = self._freq
+        f.period_min_s, f.period_max_s = params.heave_period_min_s, params.heave_period_max_s
+        f.gain, f.hysteresis_m = params.heave_period_gain, params.heave_hysteresis_m
+        f.period_s = min(max(f.period_s, f.period_min_s), f.period_max_s)
+
+    # ------------------------------------------------------------------ model
+    @property
+    def heave_period_s(self) -> float:
+        return self._freq.period_s
+
+    @property
+    def heave_sigma_m(self) -> float:
+        return math.sqrt(self._heave_var)
+
+    def _vertical_model(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        p = self.params
+        w0, zeta = self._freq.w0_radps, p.heave_damping
+        f = np.eye(3)
+        f[1:, 1:] = oscillator_transition(w0, zeta, dt)
+        sigma = max(self.heave_sigma_m, p.heave_sigma_floor_m)
+        q_heave = p.heave_q_scale * 4.0 * zeta * w0**3 * sigma**2
+        q = np.zeros((3, 3))
+        q[0, 0] = p.q_mean_down_m2ps * dt
+        q[1:, 1:] = _cv_q(q_heave, dt)
+        return f, q
+
+    def _horizontal_model(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        f = np.eye(4)
+        f[0, 2] = f[1, 3] = dt
+        qa = _cv_q(self.params.q_horizontal_m2ps3, dt)
+        q = np.zeros((4, 4))
+        for i in range(2):
+            q[np.ix_([i, i + 2], [i, i + 2])] = qa
+        return f, q
+
+    # ------------------------------------------------------------------ measurements
+    def _init(self, s: RtkSolution) -> None:
+        p = self.params
+        sd_h = max(s.sd_north_m, s.sd_east_m, p.sd_floor_m)
+        vel = s.has_velocity and p.use_rtk_velocity
+        sd_v = max(s.sd_vel_mps, p.sd_vel_floor_mps) if vel else 3.0
+        self._h = _Kalman(np.array([s.north_m, s.east_m, s.vn_mps if vel else 0.0, s.ve_mps if vel else 0.0]),
+                          np.diag([sd_h**2, sd_h**2, sd_v**2, sd_v**2]))
+        sig = max(self.heave_sigma_m, p.heave_sigma_floor_m, 0.5)
+        self._v = _Kalman(np.array([s.down_m, 0.0, -s.vd_mps if vel else 0.0]),
+                          np.diag([sig**2, sig**2, (sig * self._freq.w0_radps) ** 2 + 0.1]))
+        self._lp.reset(s.down_m)
+        self._freq.reset()
+        self._gated_in_row = 0
+        self._since_init_s = 0.0
+        self.counters["reinit"] += 1
+
+    def update(self, s: RtkSolution) -> None:
+        """Take one platform RTK solution (any order; stale or implausible ones are rejected and counted)."""
+        p = self.params
+        if s.fix == "none":
+            self.counters["rejected_no_fix"] += 1
+            return
+        if self._t is not None and s.sample_time_s <= self._t:
+            self.counters["rejected_out_of_order"] += 1
+            return
+        if self._h is None or self._v is None or self._t is None or s.sample_time_s - self._t > p.reinit_after_s:
+            self._init(s)
+            self._accept(s, 0.0)
+            return
+        dt = s.sample_time_s - self._t
+        fh, qh = self._horizontal_model(dt)
+        fv, qv = self._vertical_model(dt)
+        hk = _Kalman(self._h.x, self._h.p)
+        vk = _Kalman(self._v.x, self._v.p)
+        hk.predict(fh, qh)
+        vk.predict(fv, qv)
+
+        sd_n, sd_e = max(s.sd_north_m, p.sd_floor_m), max(s.sd_east_m, p.sd_floor_m)
+        sd_d = max(s.sd_down_m, p.sd_floor_m)
+        vel = s.has_velocity and p.use_rtk_velocity
+        sd_vel = max(s.sd_vel_mps, p.sd_vel_floor_mps)
+        # horizontal measurement
+        if vel:
+            h_h = np.eye(4)
+            z_h = np.array([s.north_m, s.east_m, s.vn_mps, s.ve_mps])
+            r_h = np.diag([sd_n**2, sd_e**2, sd_vel**2, sd_vel**2])
+        else:
+            h_h = np.eye(4)[:2]
+            z_h = np.array([s.north_m, s.east_m])
+            r_h = np.diag([sd_n**2, sd_e**2])
+        # vertical measurement: down = mean - heave ; vd = -heave_rate
+        if vel:
+            h_v = np.array([[1.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+            z_v = np.array([s.down_m, s.vd_mps])
+            r_v = np.diag([sd_d**2, sd_vel**2])
+        else:
+            h_v = np.array([[1.0, -1.0, 0.0]])
+            z_v = np.array([s.down_m])
+            r_v = np.diag([sd_d**2])
+        nu_h, s_h = hk.innovation(h_h, z_h, r_h)
+        nu_v, s_v = vk.innovation(h_v, z_v, r_v)
+        # gate on the positions (the first 2 horizontal components and the first vertical one)
+        pos_nu = [nu_h[0], nu_h[1], nu_v[0]]
+        pos_sd = [math.sqrt(s_h[0, 0]), math.sqrt(s_h[1, 1]), math.sqrt(s_v[0, 0])]
+        if any(abs(n) > max(p.gate_sigma * sd, p.gate_min_m) for n, sd in zip(pos_nu, pos_sd, strict=True)):
+            self.counters["rejected_jump"] += 1
+            self._gated_in_row += 1
+            if self._gated_in_row >= p.gate_reset_count:
+                self._init(s)
+                self._accept(s, 0.0)
+            return
+        self._gated_in_row = 0
+        hk.correct(h_h, nu_h, s_h, r_h)
+        vk.correct(h_v, nu_v, s_v, r_v)
+        self._h, self._v = hk, vk
+        self._accept(s, dt)
+
+    def _accept(self, s: RtkSolution, dt: float) -> None:
+        assert self._v is not None
+        p = self.params
+        if dt > 0:
+            # thesis filter: the previous measurement was held over [t_prev, t]
+            self._lp.update(self._last_meas_down, dt)
+            heave = float(self._v.x[1])
+            self._since_init_s += dt
+            tau = max(min(p.heave_sigma_tau_s, self._since_init_s), dt)  # running mean at first, then EMA
+            a = 1.0 - math.exp(-dt / tau)
+            self._heave_var = max(self._heave_var + a * (heave * heave - self._heave_var), 1e-12)
+            self._freq.update(s.sample_time_s, heave)
+        self._last_meas_down = s.down_m
+        self._t = s.sample_time_s
+        self._last_fix = s.fix
+        self.counters["accepted"] += 1
+
+    # ------------------------------------------------------------------ output
+    def step(self, now: float) -> DeckState:
+        """The deck state predicted to ``now`` (no state change; ``valid`` false when stale or fix too poor)."""
+        p = self.params
+        if self._h is None or self._v is None or self._t is None:
+            return DeckState(stamp_s=now, sample_time_s=now, valid=False, north_m=0.0, east_m=0.0, down_m=0.0,
+                             vn_mps=0.0, ve_mps=0.0, vd_mps=0.0, down_filtered_m=0.0, mean_down_m=0.0,
+                             heave_up_m=0.0, heave_sigma_m=0.0, heading_rad=0.0, speed_mps=0.0,
+                             forecast_down_m=[], rtk_fix="none", rtk_age_s=0.0, sd_pos_m=0.0)
+        age = now - self._t
+        horizon = min(max(age, 0.0), p.max_predict_s)
+        fh, qh = self._horizontal_model(horizon)
+        xh = fh @ self._h.x
+        ph = fh @ self._h.p @ fh.T + qh
+        fv, _ = self._vertical_model(horizon)
+        xv = fv @ self._v.x
+        n, e, vn, ve = (float(v) for v in xh)
+        mean, heave, heave_rate = (float(v) for v in xv)
+        speed = math.hypot(vn, ve)
+        if speed >= p.heading_min_speed_mps:
+            self._heading = math.atan2(ve, vn) % (2 * math.pi)
+        # thesis filter predicted to now with the last measurement held
+        lp_y = self._lp.y if self._lp.y is not None else self._last_meas_down
+        down_filtered = lp_y + self._lp.alpha(max(age, 0.0)) * (self._last_meas_down - lp_y)
+        # forecast from the oscillator's free response (the mean held)
+        step = oscillator_transition(self._freq.w0_radps, p.heave_damping, DECK_FORECAST_STEP_S)
+        hv = np.array([heave, heave_rate])
+        forecast = []
+        for _ in range(DECK_FORECAST_LEN):
+            forecast.append(mean - float(hv[0]))
+            hv = step @ hv
+        valid = age <= p.stale_after_s and FIX_RANK[self._last_fix] >= FIX_RANK[p.min_fix]
+        return DeckState(
+            stamp_s=now, sample_time_s=now, valid=valid, north_m=n, east_m=e, down_m=mean - heave,
+            vn_mps=vn, ve_mps=ve, vd_mps=-heave_rate, down_filtered_m=down_filtered, mean_down_m=mean,
+            heave_up_m=heave, heave_sigma_m=self.heave_sigma_m, heading_rad=self._heading, speed_mps=speed,
+            forecast_step_s=DECK_FORECAST_STEP_S, forecast_down_m=forecast, rtk_fix=self._last_fix,
+            rtk_age_s=max(age, 0.0), sd_pos_m=math.sqrt(max(0.5 * (ph[0, 0] + ph[1, 1]), 0.0)))

@@ -1,0 +1,45 @@
+"""Parameters of the platform (deck) estimator. Frames: NED about the RTK origin."""
+
+from __future__ import annotations
+
+from deckland.shared.params import Bool, Choice, Float, Int, Params
+
+
+class EstimatorParams(Params, kw_only=True):
+    """Kalman filter (horizontal constant velocity; vertical mean + heave oscillator) and the thesis's wave filter."""
+
+    rate_hz: Float("Hz", 20.0, 100.0, "DeckState publish rate (read at start)") = 25.0
+    stale_after_s: Float("s", 0.05, 10.0, "DeckState.valid is false when the last solution is older than this") = 0.5
+    min_fix: Choice("Worst RTK fix for which DeckState.valid may be true", "fix", "float") = "fix"
+    filter_time_constant_s: Float(
+        "s", 0.1, 30.0, "Time constant T of the thesis's wave filter 1/(T s + 1) on the deck height "
+        "(2.63 s: cutoff 0.38 rad/s)") = 2.63
+    q_horizontal_m2ps3: Float(
+        "m^2/s^3", 1e-5, 100.0, "Horizontal white-acceleration noise density of the constant-velocity model "
+        "(covers the ship's turns and surge/sway)") = 0.2
+    q_mean_down_m2ps: Float("m^2/s", 1e-8, 1.0, "Random-walk noise density of the mean deck height") = 1e-4
+    heave_damping: Float("1", 0.01, 0.9, "Damping ratio of the heave oscillator model") = 0.05
+    heave_period_init_s: Float("s", 1.0, 60.0, "Heave period assumed until zero crossings measure it") = 8.0
+    heave_period_min_s: Float("s", 0.5, 60.0, "Shortest heave period the online estimate may take") = 2.0
+    heave_period_max_s: Float("s", 1.0, 120.0, "Longest heave period the online estimate may take") = 25.0
+    heave_period_gain: Float("1", 0.01, 1.0, "Smoothing gain of the zero-crossing period estimate per half period") = 0.15
+    heave_hysteresis_m: Float("m", 0.0, 2.0, "Heave must leave +-this band between two zero crossings") = 0.03
+    heave_q_scale: Float("1", 0.01, 1000.0, "Multiplier of the heave oscillator's process noise (model mismatch: "
+                         "irregular seas are not one sinusoid)") = 2.0
+    heave_sigma_tau_s: Float("s", 1.0, 1000.0, "Time constant of the running heave standard deviation") = 60.0
+    heave_sigma_floor_m: Float("m", 0.001, 5.0, "Lower bound of the heave sigma used to size the process noise") = 0.05
+    gate_sigma: Float("1", 2.0, 100.0, "Innovation gate, in innovation standard deviations") = 6.0
+    gate_min_m: Float("m", 0.0, 100.0, "Innovations below this are never gated") = 0.5
+    gate_reset_count: Int("1", 1, 1000, "After this many consecutive gated solutions, re-initialise on the data") = 10
+    reinit_after_s: Float("s", 0.5, 600.0, "Re-initialise (no gating) after a gap in the data this long") = 5.0
+    sd_floor_m: Float("m", 0.001, 10.0, "Lower bound of the measurement standard deviation of position") = 0.01
+    sd_vel_floor_mps: Float("m/s", 0.001, 10.0, "Lower bound of the measurement standard deviation of velocity") = 0.03
+    use_rtk_velocity: Bool("Use the solution's velocity (when it has one) as a measurement") = True
+    max_predict_s: Float("s", 0.0, 10.0, "Longest latency compensation (prediction from the last epoch to now)") = 1.0
+    heading_min_speed_mps: Float("m/s", 0.0, 10.0, "Below this speed the heading is held at its last value") = 0.3
+
+    def __post_init__(self) -> None:
+        if self.heave_period_min_s >= self.heave_period_max_s:
+            raise ValueError("heave_period_min_s must be below heave_period_max_s")
+        if not self.heave_period_min_s <= self.heave_period_init_s <= self.heave_period_max_s:
+            raise ValueError("heave_period_init_s must lie in [heave_period_min_s, heave_period_max_s]")
