@@ -1,0 +1,22 @@
+"""Parameters of the recorder (one structure, editable live; a change takes effect at the next file)."""
+
+from __future__ import annotations
+
+from deckland.shared.params import Bool, Float, Int, Params, Text
+
+
+class RecorderParams(Params, kw_only=True):
+    key_filter: Text("Zenoh key expression the recorder subscribes to") = "deckland/**"
+    max_file_size_mb: Float("MB", 0.01, 100000.0, "Rotate to a new file when the current one reaches this size") = 512.0
+    max_file_duration_s: Float("s", 1.0, 86400.0, "Rotate to a new file when the current one is this old") = 3600.0
+    flush_period_s: Float("s", 0.05, 5.0,
+                          "Close the open chunk and write it to the file at least this often "
+                          "(bounds the data a kill -9 can lose)") = 0.5
+    fsync_period_s: Float("s", 0.0, 60.0,
+                          "os.fsync the file at least this often (power loss); 0 = never") = 1.0
+    chunk_size_bytes: Int("B", 1024, 64 * 1024 * 1024,
+                          "Close a chunk early when it holds this many bytes") = 256 * 1024
+    queue_max_messages: Int("messages", 100, 10_000_000,
+                            "Messages buffered between zenoh and the writer thread; beyond: dropped, counted") = 100_000
+    retry_period_s: Float("s", 0.1, 600.0, "After a write error, try a new file this often") = 2.0
+    validate: Bool("Check each payload against its topic's schema; invalid ones go to invalid/<key>") = True

@@ -1,0 +1,118 @@
+"""`deckland replay FILE [--speed X] [--topics KEYEXPR ...]`: republish a log on zenoh with its original timing
+(log-time gaps / speed), payloads unchanged, so any service or the ground station runs against recorded data.
+
+``--restamp`` shifts ``stamp_s`` and ``sample_time_s`` of every JSON object by (replay start - log start), for
+consumers that judge freshness by stamps; otherwise payloads are byte-for-byte the recorded ones.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from deckland.shared.zenoh_config import add_zenoh_arguments, open_session, settings_from
+
+from .reader import LogError, LogMessage, read_log, topic_matcher
+
+log = logging.getLogger("deckland.replay")
+
+
+def restamp(data: bytes, offset_s: float) -> bytes:
+    try:
+        obj = json.loads(data)
+    except ValueError:
+        return data
+    if not isinstance(obj, dict):
+        return data
+    for k in ("stamp_s", "sample_time_s"):
+        if isinstance(obj.get(k), int | float) and not isinstance(obj.get(k), bool):
+            obj[k] = obj[k] + offset_s
+    return json.dumps(obj, separators=(",", ":")).encode()
+
+
+def replay(session: Any, msgs: list[LogMessage], speed: float = 1.0, restamp_stamps: bool = False,
+           stop: threading.Event | None = None) -> int:
+    """Publish ``msgs`` (sorted by log time) with their timing; returns the number published."""
+    if not msgs:
+        return 0
+    stop = stop or threading.Event()
+    pubs: dict[str, Any] = {}
+    t_log0 = msgs[0].log_time_ns
+    wall0 = time.time()
+    mono0 = time.monotonic()
+    offset = wall0 - t_log0 * 1e-9
+    n = 0
+    try:
+        for m in msgs:
+            if m.topic.startswith("invalid/"):
+                continue  # payloads that failed their schema when recorded
+            due = mono0 + (m.log_time_ns - t_log0) * 1e-9 / speed
+            delay = due - time.monotonic()
+            if delay > 0 and stop.wait(delay):
+                break
+            pub = pubs.get(m.topic)
+            if pub is None:
+                pub = pubs[m.topic] = session.declare_publisher(m.topic)
+            pub.put(restamp(m.data, offset) if restamp_stamps else m.data)
+            n += 1
+    finally:
+        for pub in pubs.values():
+            pub.undeclare()
+    return n
+
+
+def main(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(prog="deckland replay", description=(__doc__ or "").split("\n\n")[0])
+    p.add_argument("file", type=Path)
+    p.add_argument("--speed", type=float, default=1.0, help="playback speed factor (default 1 = real time)")
+    p.add_argument("--topics", action="append", default=None, metavar="KEYEXPR",
+                   help="only these topics (zenoh key expressions such as 'deckland/sim/**'), repeatable")
+    p.add_argument("--exclude", action="append", default=None, metavar="KEYEXPR",
+                   help="leave out these topics, repeatable (e.g. 'deckland/*/health/*')")
+    p.add_argument("--restamp", action="store_true", help="shift stamp_s/sample_time_s to the replay time")
+    p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
+    add_zenoh_arguments(p)
+    args = p.parse_args(argv)
+    logging.basicConfig(level=getattr(logging, args.log_level.upper()),
+                        format="%(asctime)s %(levelname)-7s %(name)s: %(message)s", stream=sys.stderr)
+    if not (args.speed > 0):
+        print("deckland replay: --speed must be > 0", file=sys.stderr)
+        return 2
+    if not args.file.is_file():
+        print(f"deckland replay: no such file: {args.file}", file=sys.stderr)
+        return 2
+    try:
+        zs = settings_from(args)
+        contents = read_log(args.file, args.topics)
+    except (LogError, ValueError) as exc:
+        print(f"deckland replay: {exc}", file=sys.stderr)
+        return 2
+    msgs = contents.messages
+    if args.exclude:
+        excl = topic_matcher(args.exclude)
+        msgs = [m for m in msgs if not excl(m.topic)]
+    if not msgs:
+        print("deckland replay: no messages to replay (check --topics/--exclude)", file=sys.stderr)
+        return 1
+    span = (msgs[-1].log_time_ns - msgs[0].log_time_ns) * 1e-9
+    log.info("replaying %d messages on %d topics, %.1f s of log at %gx", len(msgs),
+             len({m.topic for m in msgs}), span, args.speed)
+    session = open_session(zs)
+    stop = threading.Event()
+    try:
+        n = replay(session, msgs, args.speed, args.restamp, stop)
+    except KeyboardInterrupt:
+        stop.set()
+        n = -1
+    finally:
+        time.sleep(0.2)  # let the last samples leave
+        session.close()
+    if n >= 0:
+        log.info("replayed %d messages", n)
+    return 0

@@ -1,0 +1,139 @@
+"""Mission recorder: subscribes to everything under ``deckland/**`` and writes MCAP files (one channel per key,
+JSON Schema from the topic's definition, payloads unchanged), rotating by size and duration, flushing small chunks
+every ``flush_period_s`` so a kill -9 loses at most about that much. Write errors are reported on its Health topic
+and retried on a new file; they never stop the recorder.
+
+Zenoh callbacks only enqueue (key, payload, receive time); one writer thread does all file work.
+"""
+
+from __future__ import annotations
+
+import argparse
+import queue
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from deckland.shared.params import load
+from deckland.shared.service import Service, ServiceContext
+
+from .params import RecorderParams
+from .writer import LogWriter
+
+DEFAULT_OUTPUT_DIR = "logs"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scope", default=None,
+                   help="key scope of this recorder: 'ground' (default) or the vehicle id when it runs on board")
+    p.add_argument("--output-dir", default=None, metavar="DIR",
+                   help=f"directory of the MCAP files (default ./{DEFAULT_OUTPUT_DIR}, or [recorder] output_dir)")
+
+
+def scope(args: argparse.Namespace, vehicle: str) -> str:
+    return getattr(args, "scope", None) or "ground"
+
+
+class Recorder:
+    """The adapter's moving parts, usable in-process (tests, bench) with an existing zenoh session."""
+
+    def __init__(self, svc: Service, output_dir: str | Path, vehicle: str) -> None:
+        self.svc = svc
+        p: RecorderParams = svc.params
+        self.queue: queue.Queue[tuple[str, bytes, float]] = queue.Queue(p.queue_max_messages)
+        self.received = 0
+        self.dropped_queue_full = 0
+        self._status: tuple[str, str] | None = None
+        self._status_lock = threading.Lock()
+        self.writer = LogWriter(output_dir, vehicle, svc.scope, p, on_status=self._writer_status)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._writer_loop, name="recorder-writer", daemon=True)
+        self._sub: Any = None
+
+    # zenoh thread: enqueue only
+    def _on_sample(self, sample: Any) -> None:
+        now = time.time()
+        self.received += 1
+        try:
+            self.queue.put_nowait((str(sample.key_expr), sample.payload.to_bytes(), now))
+        except queue.Full:
+            self.dropped_queue_full += 1
+
+    # writer thread
+    def _writer_status(self, status: str, detail: str) -> None:
+        with self._status_lock:
+            self._status = (status, detail)
+
+    def _writer_loop(self) -> None:
+        w = self.writer
+        while not self._stop.is_set():
+            try:
+                item = self.queue.get(timeout=0.05)
+            except queue.Empty:
+                item = None
+            if item is not None:
+                w.write(*item)
+                for _ in range(1000):  # drain a batch, then look at the clock
+                    try:
+                        w.write(*self.queue.get_nowait())
+                    except queue.Empty:
+                        break
+            w.tick(time.time())
+        # shutdown: everything received so far goes into the file
+        while True:
+            try:
+                w.write(*self.queue.get_nowait())
+            except queue.Empty:
+                break
+        w.close(time.time())
+
+    def start(self) -> None:
+        self._thread.start()
+        self._sub = self.svc.session.declare_subscriber(self.svc.params.key_filter, self._on_sample)
+
+    def stop(self) -> None:
+        if self._sub is not None:
+            try:
+                self._sub.undeclare()
+            except Exception:  # the session may be closed already
+                pass
+            self._sub = None
+        self._stop.set()
+        self._thread.join(30.0)
+
+    # loop thread
+    def poll_status(self) -> bool:
+        """Copy counters into the service and apply a writer status change; True if the status changed."""
+        c = self.svc.counters
+        for k, v in self.writer.stats.items():
+            c[k] = v
+        c["rx"] = self.received
+        c["dropped_queue_full"] = self.dropped_queue_full
+        c["queued"] = self.queue.qsize()
+        with self._status_lock:
+            st, self._status = self._status, None
+        if st is None:
+            return False
+        status, detail = st
+        self.svc.set_status(status, detail)  # type: ignore[arg-type]
+        return True
+
+
+def run(ctx: ServiceContext) -> int:
+    params = load(RecorderParams, {k: v for k, v in ctx.config.items() if k != "output_dir"})
+    out = getattr(ctx.args, "output_dir", None) or ctx.config.get("output_dir") or DEFAULT_OUTPUT_DIR
+    svc = Service(ctx, params=params)
+    rec = Recorder(svc, out, ctx.vehicle)
+    svc.on_params(rec.writer.set_params)
+    rec.start()
+    svc.log.info("recording %s into %s", params.key_filter, Path(out).resolve())
+
+    def tick(now: float) -> None:
+        if rec.poll_status():
+            svc.publish_health()  # report a write error (or the recovery) at once, not at the next heartbeat
+
+    try:
+        return svc.run(tick, rate_hz=5.0)
+    finally:
+        rec.stop()
