@@ -1,0 +1,483 @@
+"""The simulator: ship, waves, wind, hexacopter and an emulated ArduCopter, served like the real thing.
+
+- MAVLink 2 on TCP like ArduPilot SITL (default tcp:127.0.0.1:5760; several clients may connect);
+- one RTKLIB-like solution stream per rover antenna (llh with velocity, CRLF lines, no header, like rtkrcv's
+  ``outstr1-type=tcpsvr``): the vehicle on 52001, the platform (deck) on 52002;
+- ground truth ``SimTruth`` on ``deckland/sim/truth`` at 20 Hz of simulated time, the first ``ContactEvent`` on
+  ``deckland/sim/contact`` (republished at 1 Hz for late subscribers);
+- the SimParams are live parameters (wind, sea state, ship speed, GNSS scenario, ...).
+
+The physics runs at a fixed step (``--rate-hz``) paced to the wall clock times ``--speed`` in its own thread, which
+also serves the sockets (select between steps, so commands are answered within a few ms). Simulated time maps to
+UNIX time as ``unix0 + sim_time_s`` (unix0 = wall clock at start): GNSS epochs (GPST = UNIX + 18 s) and every
+``sample_time_s`` use that clock. A step that ends later than one period behind schedule is an overrun (counted);
+more than 0.25 s behind, the schedule is reset (counted as a resync: the simulation then lags the wall clock).
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import logging
+import math
+import selectors
+import socket
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from deckland.shared import keys
+from deckland.shared.messages import ContactEvent, SimTruth
+from deckland.shared.params import load
+from deckland.shared.service import Service, ServiceContext
+
+from .gnss import GnssEpoch, GnssReceiver, config_from_params
+from .mavlink_server import MavlinkServer
+from .params import SimParams
+
+ROVERS = ("vehicle", "platform")
+TRUTH_RATE_HZ = 20.0
+CONTACT_REPUBLISH_S = 1.0
+MAX_LAG_S = 0.25
+LINE_CLIENT_MAX_PENDING = 64 * 1024
+
+#: command-line flag (argparse dest) -> SimParams field
+FLAG_PARAMS = {
+    "wind": "wind_mps",
+    "wind_dir": "wind_from_deg",
+    "sea_state": "sea_state",
+    "ship_speed": "ship_speed_mps",
+    "route": "route",
+    "gnss_rate_hz": "gnss_rate_hz",
+}
+#: adapter options (not SimParams): argparse dest -> default; also accepted in the [sim] table of the config file
+OPTIONS: dict[str, Any] = {
+    "host": "127.0.0.1",
+    "mavlink_port": 5760,
+    "gnss_vehicle_port": 52001,
+    "gnss_platform_port": 52002,
+    "seed": 0,
+    "rate_hz": 200.0,
+    "speed": 1.0,
+}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("simulator")
+    g.add_argument("--host", default=None, help="address of the MAVLink and GNSS servers (default 127.0.0.1)")
+    g.add_argument("--mavlink-port", type=int, default=None, help="MAVLink 2 TCP server port (default 5760)")
+    g.add_argument("--gnss-vehicle-port", type=int, default=None,
+                   help="TCP port of the vehicle antenna's RTKLIB solution stream (default 52001)")
+    g.add_argument("--gnss-platform-port", type=int, default=None,
+                   help="TCP port of the platform antenna's RTKLIB solution stream (default 52002)")
+    g.add_argument("--seed", type=int, default=None, help="random seed of waves, gusts and GNSS errors (default 0)")
+    g.add_argument("--rate-hz", type=float, default=None, help="physics step rate, Hz (default 200)")
+    g.add_argument("--speed", type=float, default=None, help="real-time factor (default 1)")
+    g.add_argument("--wind", type=float, default=None, help="mean wind speed, m/s (SimParams wind_mps)")
+    g.add_argument("--wind-dir", type=float, default=None,
+                   help="direction the wind blows from, compass deg (SimParams wind_from_deg)")
+    g.add_argument("--sea-state", type=int, default=None, help="sea-state code 0..7 (SimParams sea_state)")
+    g.add_argument("--ship-speed", type=float, default=None, help="ship speed, m/s (SimParams ship_speed_mps)")
+    g.add_argument("--route", default=None, choices=["straight", "turning"], help="ship route (SimParams route)")
+    g.add_argument("--gnss-rate-hz", type=float, default=None, help="GNSS solution rate, Hz (SimParams gnss_rate_hz)")
+
+
+def scope(args: argparse.Namespace, vehicle: str) -> str:
+    return keys.SIM
+
+
+def resolve_options(args: argparse.Namespace, config: dict[str, Any]) -> tuple[dict[str, Any], SimParams]:
+    """(adapter options, SimParams) from defaults < config file / --param < command-line flags."""
+    opts = dict(OPTIONS)
+    values = dict(config)
+    for name in OPTIONS:
+        if name in values:
+            opts[name] = values.pop(name)
+        v = getattr(args, name, None)
+        if v is not None:
+            opts[name] = v
+    for dest, field in FLAG_PARAMS.items():
+        v = getattr(args, dest, None)
+        if v is not None:
+            values[field] = v
+    params = load(SimParams, values)  # ParamError (a ValueError) names every refused value
+    for name in ("mavlink_port", "gnss_vehicle_port", "gnss_platform_port", "seed"):
+        opts[name] = int(opts[name])
+    for name in ("mavlink_port", "gnss_vehicle_port", "gnss_platform_port"):
+        if not 0 <= opts[name] <= 65535:
+            raise ValueError(f"--{name.replace('_', '-')} {opts[name]} is not a TCP port")
+    opts["rate_hz"], opts["speed"] = float(opts["rate_hz"]), float(opts["speed"])
+    if not 10.0 <= opts["rate_hz"] <= 2000.0:
+        raise ValueError(f"--rate-hz {opts['rate_hz']} out of range [10, 2000] Hz")
+    if not 0.01 <= opts["speed"] <= 100.0:
+        raise ValueError(f"--speed {opts['speed']} out of range [0.01, 100]")
+    return opts, params
+
+
+# ---------------------------------------------------------------------------------------------- GNSS tcpsvr
+
+
+class _LineClient:
+    def __init__(self, sock: socket.socket, addr: Any) -> None:
+        self.sock, self.addr = sock, addr
+        self.out = bytearray()
+        self.writing = False
+        self.closed = False
+
+
+class LineServer:
+    """A TCP server pushing every line to every connected client, like rtkrcv's tcpsvr output.
+
+    Input from clients is read and discarded. A client that does not keep up loses lines (counted), as rtkrcv
+    drops output when a socket would block. Driven by the caller's selector (``data`` = callback)."""
+
+    def __init__(self, name: str, host: str, port: int, counters: collections.Counter[str],
+                 log: logging.Logger) -> None:
+        self.name, self.host, self.requested_port = name, host, port
+        self.counters, self.log = counters, log
+        self.clients: list[_LineClient] = []
+        self._listen: socket.socket | None = None
+        self._sel: selectors.BaseSelector | None = None
+
+    @property
+    def port(self) -> int:
+        assert self._listen is not None
+        return self._listen.getsockname()[1]
+
+    def open(self, sel: selectors.BaseSelector) -> None:
+        s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((self.host, self.requested_port))
+        except OSError as exc:
+            s.close()
+            raise ValueError(f"{self.name} server cannot listen on {self.host}:{self.requested_port}: {exc}") from exc
+        s.listen(8)
+        s.setblocking(False)
+        self._listen, self._sel = s, sel
+        sel.register(s, selectors.EVENT_READ, self._on_accept)
+        self.log.info("%s: RTKLIB llh solutions on tcpsvr %s:%d", self.name, self.host, self.port)
+
+    def close(self) -> None:
+        for c in list(self.clients):
+            self._drop(c, "server closing")
+        if self._listen is not None and self._sel is not None:
+            self._sel.unregister(self._listen)
+            self._listen.close()
+            self._listen = None
+
+    def _on_accept(self, sock: socket.socket, mask: int) -> None:
+        try:
+            conn, addr = sock.accept()
+        except OSError:
+            return
+        conn.setblocking(False)
+        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        c = _LineClient(conn, addr)
+        self.clients.append(c)
+        assert self._sel is not None
+        self._sel.register(conn, selectors.EVENT_READ, lambda s, m, c=c: self._on_client(c, m))
+        self.counters[f"{self.name}_clients_accepted"] += 1
+        self.log.info("%s: client %s:%d connected", self.name, addr[0], addr[1])
+
+    def _drop(self, c: _LineClient, why: str) -> None:
+        if c.closed:
+            return
+        c.closed = True
+        if self._sel is not None:
+            try:
+                self._sel.unregister(c.sock)
+            except (KeyError, ValueError):
+                pass
+        c.sock.close()
+        self.clients.remove(c)
+        self.log.info("%s: client %s:%d closed: %s", self.name, c.addr[0], c.addr[1], why)
+
+    def _on_client(self, c: _LineClient, mask: int) -> None:
+        if mask & selectors.EVENT_READ:
+            try:
+                data = c.sock.recv(4096)
+            except BlockingIOError:
+                data = None
+            except OSError as exc:
+                self._drop(c, str(exc))
+                return
+            if data == b"":
+                self._drop(c, "disconnected")
+                return
+        if mask & selectors.EVENT_WRITE and not c.closed:
+            self._flush(c)
+
+    def _flush(self, c: _LineClient) -> None:
+        while c.out:
+            try:
+                n = c.sock.send(c.out)
+            except BlockingIOError:
+                break
+            except OSError as exc:
+                self._drop(c, str(exc))
+                return
+            del c.out[:n]
+        want = bool(c.out)
+        if want != c.writing and self._sel is not None:
+            self._sel.modify(c.sock, selectors.EVENT_READ | (selectors.EVENT_WRITE if want else 0),
+                             lambda s, m, c=c: self._on_client(c, m))
+            c.writing = want
+
+    def broadcast(self, data: bytes) -> None:
+        self.counters[f"{self.name}_lines"] += 1
+        for c in list(self.clients):
+            if len(c.out) > LINE_CLIENT_MAX_PENDING:
+                self.counters[f"{self.name}_dropped"] += 1
+                continue
+            c.out += data
+            self._flush(c)
+
+
+# ---------------------------------------------------------------------------------------------- the loop
+
+
+class SimLoop:
+    """The simulation thread's work: fixed-step physics paced to the wall clock, MAVLink and GNSS sockets.
+
+    No zenoh here: the adapter drains :meth:`drain_truth` and reads :attr:`contact` from its own thread.
+    Usable without the service (tests): ``loop.open(); threading.Thread(target=loop.run).start(); loop.stop()``.
+    """
+
+    def __init__(self, world: Any, *, host: str = "127.0.0.1", mavlink_port: int = 5760,
+                 gnss_ports: dict[str, int] | None = None, rate_hz: float = 200.0, speed: float = 1.0,
+                 seed: int = 0, unix0: float | None = None, log: logging.Logger | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.world = world
+        self.log = log or logging.getLogger("deckland.sim")
+        self.counters: collections.Counter[str] = collections.Counter()
+        self.dt_s = 1.0 / rate_hz
+        self.speed = speed
+        self.unix0 = time.time() if unix0 is None else unix0
+        self._clock = clock
+        self.sel = selectors.DefaultSelector()
+        self.mavlink = MavlinkServer(world.autopilot, host, mavlink_port, counters=self.counters,
+                                     log=logging.getLogger("deckland.sim.mavlink"))
+        ports = {"vehicle": 52001, "platform": 52002} if gnss_ports is None else gnss_ports
+        self.receivers = {r: GnssReceiver(r, config_from_params(world.params, r), seed) for r in ports}
+        self.line_servers = {r: LineServer(f"gnss_{r}", host, port, self.counters, logging.getLogger("deckland.sim.gnss"))
+                             for r, port in ports.items()}
+        self._pending: dict[str, collections.deque[GnssEpoch]] = {r: collections.deque() for r in ports}
+        self._next_epoch: dict[str, float] = {}
+        self._truth: collections.deque[Any] = collections.deque(maxlen=400)
+        self._truth_next_s = 0.0
+        self._lock = threading.Lock()
+        self._new_params: SimParams | None = None
+        self._stop = threading.Event()
+        self.contact: Any = None
+        self.latest: Any = None
+        self.error: BaseException | None = None
+        self.steps = 0
+        self.rtf = 0.0
+
+    # ------------------------------------------------------------------ lifecycle
+    def open(self) -> None:
+        """Bind every server; raises ValueError naming the port that is taken."""
+        try:
+            self.mavlink.open(self.sel)
+            for srv in self.line_servers.values():
+                srv.open(self.sel)
+        except ValueError:
+            self.close()
+            raise
+        self.latest = self.world.snapshot()
+        self.mavlink.update(self.latest)
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def close(self) -> None:
+        self.mavlink.close()
+        for srv in self.line_servers.values():
+            srv.close()
+        self.sel.close()
+
+    def set_params(self, params: SimParams) -> None:
+        """Thread-safe: applied between two steps."""
+        with self._lock:
+            self._new_params = params
+
+    def drain_truth(self) -> list[Any]:
+        """Snapshots sampled at TRUTH_RATE_HZ of simulated time since the last call (thread-safe)."""
+        out = []
+        while True:
+            try:
+                out.append(self._truth.popleft())
+            except IndexError:
+                return out
+
+    # ------------------------------------------------------------------ loop
+    def run(self) -> None:
+        """Until :meth:`stop`. Exceptions of the physics end the loop and are kept in :attr:`error`."""
+        try:
+            self._run()
+        except Exception as exc:
+            self.error = exc
+            self.log.exception("simulation loop failed")
+
+    def _run(self) -> None:
+        wall_step = self.dt_s / self.speed
+        t_next = self._clock()
+        rtf_wall0, rtf_sim0 = t_next, self.world.t_s
+        while not self._stop.is_set():
+            self._apply_params()
+            self.step_once()
+            t_next += wall_step
+            self._io_until(t_next)
+            now = self._clock()
+            lag = now - t_next
+            if lag > wall_step:
+                self.counters["overruns"] += 1
+                if lag > MAX_LAG_S:
+                    self.counters["resyncs"] += 1
+                    t_next = now
+            if now - rtf_wall0 >= 2.0:
+                self.rtf = (self.world.t_s - rtf_sim0) / (now - rtf_wall0)
+                rtf_wall0, rtf_sim0 = now, self.world.t_s
+
+    def _io_until(self, deadline: float) -> None:
+        first = True
+        while True:
+            timeout = deadline - self._clock()
+            if timeout <= 0.0 and not first:
+                return
+            first = False
+            for key, mask in self.sel.select(max(timeout, 0.0)):
+                key.data(key.fileobj, mask)
+            if timeout <= 0.0:
+                return
+
+    def _apply_params(self) -> None:
+        with self._lock:
+            p, self._new_params = self._new_params, None
+        if p is None:
+            return
+        self.world.set_params(p)
+        for r, rx in self.receivers.items():
+            old_rate = rx.config.rate_hz
+            rx.set_config(config_from_params(p, r))
+            if rx.config.rate_hz != old_rate:
+                self._next_epoch.pop(r, None)
+        self.log.info("simulation parameters applied")
+
+    def step_once(self) -> None:
+        """One physics step, then MAVLink streams, GNSS epochs and truth sampling (no waiting)."""
+        w = self.world
+        w.step(self.dt_s)
+        self.steps += 1
+        snap = w.snapshot()
+        self.latest = snap
+        self.mavlink.update(snap)
+        self._gnss(w.t_s)
+        if w.t_s + 1e-9 >= self._truth_next_s:
+            self._truth.append(snap)
+            self._truth_next_s = max(self._truth_next_s + 1.0 / TRUTH_RATE_HZ, w.t_s)
+        if self.contact is None and w.contact is not None:
+            self.contact = w.contact
+            self.log.info("contact: %s", w.contact)
+
+    def _gnss(self, sim_t: float) -> None:
+        now_unix = self.unix0 + sim_t
+        for r, rx in self.receivers.items():
+            nxt = self._next_epoch.get(r)
+            if nxt is None:
+                nxt = rx.next_epoch_after(now_unix - self.dt_s)
+            while nxt <= now_unix + 1e-9:
+                n, e, d, vn, ve, vd = self.world.antenna_truth(r)
+                back = now_unix - nxt  # sample at the epoch: move back along the velocity (< one step)
+                ep = rx.epoch(nxt, (n - vn * back, e - ve * back, d - vd * back, vn, ve, vd), self.world.frame)
+                if ep is not None:
+                    self._pending[r].append(ep)
+                    self.counters[f"gnss_{r}_{ep.state}"] += 1
+                else:
+                    self.counters[f"gnss_{r}_none"] += 1
+                nxt = rx.next_epoch_after(nxt)
+            self._next_epoch[r] = nxt
+            q = self._pending[r]
+            while q and q[0].emit_unix_s <= now_unix + 1e-9:
+                self.line_servers[r].broadcast(q.popleft().line().encode("ascii"))
+
+
+# ---------------------------------------------------------------------------------------------- adapter
+
+_TRUTH_FIELDS = [f for f in SimTruth.__struct_fields__ if f not in ("stamp_s", "sample_time_s")]
+_CONTACT_FIELDS = [f for f in ContactEvent.__struct_fields__ if f not in ("stamp_s", "sample_time_s")]
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, bool | str):
+        return v
+    if isinstance(v, int):
+        return int(v)
+    if isinstance(v, float):
+        return float(v)
+    return v
+
+
+def sim_truth(snap: Any, unix0: float, now: float) -> SimTruth:
+    vals = {f: _plain(getattr(snap, f)) for f in _TRUTH_FIELDS}
+    vals["sea_state"] = int(vals["sea_state"])
+    vals["armed"] = bool(vals["armed"])
+    return SimTruth(stamp_s=now, sample_time_s=unix0 + float(snap.sim_time_s), **vals)
+
+
+def contact_event(c: Any, unix0: float, now: float) -> ContactEvent:
+    vals = {f: _plain(getattr(c, f)) for f in _CONTACT_FIELDS}
+    return ContactEvent(stamp_s=now, sample_time_s=unix0 + float(c.sim_time_s), **vals)
+
+
+def run(ctx: ServiceContext) -> int:
+    from .world import World  # here: the physics is only needed when the service runs
+
+    opts, params = resolve_options(ctx.args, ctx.config)
+    log = logging.getLogger("deckland.sim")
+    world = World(params, opts["seed"])
+    loop = SimLoop(world, host=opts["host"], mavlink_port=opts["mavlink_port"],
+                   gnss_ports={"vehicle": opts["gnss_vehicle_port"], "platform": opts["gnss_platform_port"]},
+                   rate_hz=opts["rate_hz"], speed=opts["speed"], seed=opts["seed"], log=log)
+    loop.open()  # ValueError (port taken) -> `deckland run` reports it and exits 2
+    svc = Service(ctx, params=params)
+    svc.on_params(loop.set_params)
+    truth_pub = svc.publisher(keys.sim_truth())
+    contact_pub = svc.publisher(keys.sim_contact())
+    thread = threading.Thread(target=loop.run, name="sim-loop", daemon=True)
+    state = {"contact_sent_s": -math.inf, "contact": None}
+    log.info("sim: seed %d, step %.1f Hz, speed x%.2f, wind %.1f m/s from %.0f deg, sea state %d, ship %.1f m/s %s",
+             opts["seed"], opts["rate_hz"], opts["speed"], params.wind_mps, params.wind_from_deg, params.sea_state,
+             params.ship_speed_mps, params.route)
+
+    def tick(now: float) -> None:
+        for snap in loop.drain_truth():
+            truth_pub.put(sim_truth(snap, loop.unix0, now))
+        if loop.contact is not None:
+            if state["contact"] is None:
+                state["contact"] = contact_event(loop.contact, loop.unix0, now)
+            if now - state["contact_sent_s"] >= CONTACT_REPUBLISH_S:
+                c = state["contact"]
+                contact_pub.put(ContactEvent(**{**{f: getattr(c, f) for f in ContactEvent.__struct_fields__},
+                                                "stamp_s": now}))
+                state["contact_sent_s"] = now
+        svc.counters.update({k: v - svc.counters.get(k, 0) for k, v in loop.counters.items()})
+        if loop.error is not None:
+            svc.set_status("error", f"simulation stopped: {loop.error}")
+            svc.stop()
+        elif not thread.is_alive():
+            svc.stop()
+        else:
+            snap = loop.latest
+            svc.set_status("ok", f"t={snap.sim_time_s:.1f} s rtf={loop.rtf:.2f} overruns={loop.counters['overruns']}")
+
+    thread.start()
+    try:
+        rc = svc.run(tick, rate_hz=50.0)
+    finally:
+        loop.stop()
+        thread.join(5.0)
+        loop.close()
+    return 1 if loop.error is not None else rc
