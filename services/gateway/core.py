@@ -268,7 +268,7 @@ class GatewayCore:
         # forwarding state
         self.forwarding = False
         self.hold_reason = "no autopilot link"
-        self._last_sp_s = -math.inf
+        self._next_sp_s = -math.inf
         self._last_sp_count = -1
         self._last_yaw_rad = 0.0
         self._hold_until_s = -math.inf
@@ -581,14 +581,14 @@ class GatewayCore:
             self._holding = False
             v = inp.velocity
             assert v is not None and self.ap is not None
-            if inp.velocity_count != self._last_sp_count or now - self._last_sp_s >= period - 1e-6:
+            if inp.velocity_count != self._last_sp_count or now >= self._next_sp_s:
                 vn, ve, vd, clamped = clamp_velocity(v.vn_mps, v.ve_mps, v.vd_mps, self.p)
                 if clamped:
                     self.counters["setpoints_clamped"] += 1
                 out.mavlink.append(SendSetpoint(self.ap.sysid, self.ap.compid, vn, ve, vd, wrap_pi(v.yaw_rad),
                                                 self._type_mask()))
                 self.counters["setpoints_sent"] += 1
-                self._last_sp_s = now
+                self._schedule_setpoint(now, period, inp.velocity_count != self._last_sp_count)
                 self._last_sp_count = inp.velocity_count
             return
         if was and guided_armed:
@@ -596,15 +596,21 @@ class GatewayCore:
             self._holding = True
             self._hold_until_s = now + self.p.hold_duration_s
             self._hold_yaw_rad = wrap_pi(self._last_yaw_rad)
-            self._last_sp_s = -math.inf
+            self._next_sp_s = -math.inf
             self.counters["holds"] += 1
-        if self._holding and (not guided_armed or now > self._hold_until_s and self._last_sp_s > -math.inf):
+        if self._holding and (not guided_armed or now > self._hold_until_s and self._next_sp_s > -math.inf):
             self._holding = False
         if self._holding:
             self.hold_reason = f"{reason}; holding (zero velocity)"
-            if now - self._last_sp_s >= period - 1e-6:
+            if now >= self._next_sp_s:
                 assert self.ap is not None
                 out.mavlink.append(SendSetpoint(self.ap.sysid, self.ap.compid, 0.0, 0.0, 0.0, self._hold_yaw_rad,
                                                 ap.TYPE_MASK_VELOCITY_YAW, hold=True))
                 self.counters["hold_setpoints_sent"] += 1
-                self._last_sp_s = now
+                self._schedule_setpoint(now, period, False)
+
+    def _schedule_setpoint(self, now: float, period: float, restart: bool) -> None:
+        """Next periodic send time: keeps the average rate exact on a coarser loop; restarts the phase after an
+        event-driven send or a stall."""
+        nxt = self._next_sp_s + period
+        self._next_sp_s = now + period if restart or not now - period < nxt else nxt
