@@ -1,0 +1,698 @@
+"""The landing state machine: pure core (no I/O, no clock reads). ``LandingFsm(params).step(inputs, now) -> outputs``.
+
+States (thesis sec 5.4.3 numbering in brackets) and what the controller is told (``FsmState``):
+
+=========  ==================================================================================================
+IDLE       on the deck / disarmed. Not engaged. ``takeoff`` starts TAKEOFF.
+TAKEOFF    the autopilot takes off: set_mode GUIDED, arm, takeoff ``takeoff_alt_m`` above home, each waiting for its
+           CommandResult (refused / no answer -> IDLE, disarm if armed, the reason reported). Not engaged (ArduPilot
+           flies the takeoff). Once ``takeoff_handover_m`` above the deck -> HOVER.
+HOVER [1]  engaged, filtered deck, reference ramps to ``hover_height_m``. Land flag set -> DESCENT.
+DESCENT[2] reference lowered at ``descent_rate_mps`` down to the small cylinder's top (never below it in DESCENT),
+           filtered deck. ``outside_large_timeout_s`` continuously outside the large cylinder -> go-around.
+           ``inside_large_required_s`` continuously inside, at the small cylinder's top and inside its radius -> FINAL.
+FINAL [3]  raw deck, reference lowered at ``final_descent_rate_mps`` to the hold height ``small_cylinder_bottom_m``
+           and held. Leaving the small cylinder's radius -> back to DESCENT (a retry). Held at the hold height inside
+           the radius for ``final_hold_s`` *and* land permission from the policy -> TOUCHDOWN.
+TOUCHDOWN  [4] raw deck, ``touchdown`` set: the reference falls at ``touchdown_descent_mps`` relative to the deck.
+           Contact -> disarm (force_disarm if refused) -> LANDED. Before contact: stale/unfixed data, leaving the deck
+           radius, a hold/abort command or the timeout -> ABORT (climb). There *is* a way back (fix of "no way back").
+LANDED     on the deck after a landing, disarmed. Not engaged. ``takeoff`` allowed again.
+ABORT      go-around: climb at ``climb_rate_mps`` to the hover height (raw deck while below the small cylinder's
+           top), then HOVER (or FAILSAFE if data is unhealthy). If the land flag is still set, HOVER descends again.
+FAILSAFE   stale deck/vehicle data, RTK fix worse than ``min_fix``, lost autopilot link or autopilot not GUIDED:
+           never descend; reference = at least the small cylinder's top (and at least the height on entry), held over
+           the (predicted) deck. The land flag is cleared. Left only after everything has been healthy for
+           ``failsafe_recover_s``, into HOVER; landing then needs a NEW land command.
+=========  ==================================================================================================
+
+Per-state timeouts (checked every tick, like PX4's PrecLand): TAKEOFF -> HOVER if airborne else IDLE; DESCENT, FINAL,
+TOUCHDOWN -> go-around; ABORT -> HOVER anyway; contact without confirmed disarm -> LANDED with the reason. IDLE,
+LANDED (on the ground, disarmed), HOVER (holding, waits for the operator) and FAILSAFE (holding safely, waits for
+healthy data) are resting states without a timeout; the autopilot's own failsafes (battery, RC) remain in charge.
+
+Fixes of the thesis's defects (each tested in tests/test_fsm_core.py):
+
+(a) stuck HOVER<->DESCENT loop (Fig 7.10): every back-transition of a landing attempt (go-around to ABORT, FINAL ->
+    DESCENT, TOUCHDOWN -> ABORT, timeouts) counts as a retry. After ``max_retries`` of them the next failure gives up:
+    HOVER with the land flag cleared and the reason; a new land command starts a new attempt.
+(b) DESCENT jumping to TOUCHDOWN (Fig 6.16): TOUCHDOWN is entered only from FINAL, only after holding at the hold
+    height inside the small cylinder for ``final_hold_s``; every state entry resets the state's timers and counters,
+    and the permission policy is reset on entering FINAL.
+(c)/(d) permission just before a surge / 20 s final descent: the push is fast (``touchdown_descent_mps``, default
+    0.6 m/s relative to the deck, 3.3 s from 2 m) and the "predictive" policy times it on the deck forecast.
+
+Safety rules: the reference is never below the small cylinder's top while data is unhealthy (checked again on the
+output of every tick), descending is decided from RTK only (the autopilot odometry, shifted into the RTK frame while
+both are fresh, is used only for the height the FAILSAFE/ABORT logic holds), and the autopilot being disarmed in flight
+ends in IDLE (not engaged).
+
+Operator commands (each answered by a CommandResult, service "fsm"):
+- ``takeoff``: IDLE/LANDED with healthy data and autopilot link; answered when the autopilot accepted the takeoff
+  (or refused a step). ``land``: sets the land flag in HOVER; accepted and queued in TAKEOFF and ABORT (descends once
+  in HOVER); a no-op in DESCENT/FINAL/TOUCHDOWN; refused on the ground, in FAILSAFE or with unhealthy data.
+  A new land command starts a new attempt (``attempt`` + 1, ``retries`` = 0).
+- ``abort``: accepted whenever airborne: ABORT, land flag cleared (not counted as a retry). During TAKEOFF before
+  liftoff it cancels the takeoff (IDLE, disarm). ``hold``: clears the land flag (DESCENT/FINAL -> HOVER, TOUCHDOWN ->
+  ABORT). ``disarm``: only in IDLE/LANDED, or in TAKEOFF while the autopilot reports on_ground; answered with the
+  autopilot's result.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+from deckland.shared.messages import (
+    AutopilotCommand,
+    AutopilotOdometry,
+    AutopilotStatus,
+    CommandResult,
+    DeckState,
+    FsmState,
+    OperatorCommand,
+    RtkSolution,
+)
+
+from .params import FsmParams
+from .policies import PredictivePermission, ThesisPermission, make_policy
+
+SERVICE = "fsm"
+
+
+class State(StrEnum):
+    IDLE = "IDLE"
+    TAKEOFF = "TAKEOFF"
+    HOVER = "HOVER"
+    DESCENT = "DESCENT"
+    FINAL = "FINAL"
+    TOUCHDOWN = "TOUCHDOWN"
+    LANDED = "LANDED"
+    ABORT = "ABORT"
+    FAILSAFE = "FAILSAFE"
+
+
+ON_GROUND = frozenset({State.IDLE, State.LANDED})
+#: RTK fix ranking for ``min_fix`` (higher is better)
+FIX_RANK = {"fix": 5, "float": 4, "dgps": 3, "sbas": 3, "ppp": 3, "single": 2, "dr": 1, "none": 0}
+NEVER = -math.inf
+TOUCHDOWN_REF_FLOOR_M = -0.5  # the TOUCHDOWN reference keeps falling a little below the deck: press on it
+
+
+@dataclass
+class FsmInputs:
+    """Everything one tick sees. ``*_recv_s`` are local receive times (same clock as ``now``)."""
+
+    deck: DeckState | None = None
+    deck_recv_s: float = NEVER
+    vehicle: RtkSolution | None = None
+    vehicle_recv_s: float = NEVER
+    odometry: AutopilotOdometry | None = None
+    odometry_recv_s: float = NEVER
+    status: AutopilotStatus | None = None
+    status_recv_s: float = NEVER
+    commands: list[OperatorCommand] = field(default_factory=list)
+    autopilot_results: list[CommandResult] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Transition:
+    time_s: float
+    from_state: State
+    to_state: State
+    reason: str
+
+
+@dataclass
+class FsmOutputs:
+    state: FsmState
+    autopilot_commands: list[AutopilotCommand] = field(default_factory=list)
+    command_results: list[CommandResult] = field(default_factory=list)
+    transitions: list[Transition] = field(default_factory=list)
+
+
+@dataclass
+class Health:
+    deck_ok: bool = False
+    vehicle_ok: bool = False
+    link_ok: bool = False  # autopilot status fresh and connected
+    guided: bool = False
+    armed: bool | None = None  # None: unknown (no fresh status)
+    on_ground: bool = False  # autopilot landed_state == on_ground (fresh)
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def data_ok(self) -> bool:
+        return self.deck_ok and self.vehicle_ok
+
+    @property
+    def flight_ok(self) -> bool:
+        return self.data_ok and self.link_ok and self.guided
+
+    def why(self) -> str:
+        return "; ".join(self.problems) or "healthy"
+
+
+@dataclass
+class Geometry:
+    horizontal_error_m: float | None = None  # from RTK (vehicle) and the deck estimate
+    height_m: float | None = None  # height above the deck from RTK (descending decisions)
+    safety_height_m: float | None = None  # RTK, else autopilot odometry shifted into the RTK frame
+    closing_mps: float | None = None  # vehicle down velocity minus deck down velocity (positive = approaching)
+
+
+@dataclass
+class _Pending:
+    cmd: AutopilotCommand
+    sent_s: float
+    purpose: str  # takeoff | contact_disarm | operator_disarm | cleanup_disarm
+    op_id: str = ""
+
+
+class LandingFsm:
+    """The landing state machine. See the module docstring for states, rules and commands."""
+
+    def __init__(self, params: FsmParams | None = None, id_prefix: str = "fsm") -> None:
+        self.p = params or FsmParams()
+        self.id_prefix = id_prefix
+        self.policy: ThesisPermission | PredictivePermission = make_policy(self.p)
+        self.state = State.IDLE
+        self.reason = "start"
+        self.land_requested = False
+        self.permission = False
+        self.retries = 0
+        self.attempt = 0
+        self.transitions: list[Transition] = []  # all of them, for tests and logs (bounded)
+        self._entered_s: float | None = None
+        self._last_now: float | None = None
+        self._ref_m = 0.0
+        self._rate_mps = 0.0
+        self._engaged = False
+        self._filtered = True
+        self._touchdown = False
+        self._t: dict[str, float] = {}  # per-state timers, reset on entry
+        self._target_m = 0.0  # FAILSAFE hold height (set on entry)
+        self._cmd_seq = 0
+        self._pending: dict[str, _Pending] = {}
+        self._takeoff_steps: list[AutopilotCommand] = []
+        self._takeoff_op = ""  # operator command id answered when the takeoff is accepted
+        self._takeoff_accepted = False
+        self._armed_by_us = False
+        self._contact_s: float | None = None
+        self._odo_offset_down_m: float | None = None
+        self._last_height: tuple[float, float] | None = None  # (time, height) for a closing-speed fallback
+        self._out_cmds: list[AutopilotCommand] = []
+        self._out_results: list[CommandResult] = []
+        self._out_transitions: list[Transition] = []
+        self.health = Health()
+        self.geo = Geometry()
+
+    # ------------------------------------------------------------------ parameters
+    def set_params(self, params: FsmParams) -> None:
+        """Apply new parameters (live); a policy change takes effect at once (the new policy starts fresh)."""
+        old = self.p.permission_policy
+        self.p = params
+        if params.permission_policy != old:
+            self.policy = make_policy(params)
+        else:
+            self.policy.set_params(params)
+
+    # ------------------------------------------------------------------ helpers
+    def _go(self, state: State, reason: str, now: float) -> None:
+        tr = Transition(now, self.state, state, reason)
+        self.transitions.append(tr)
+        if len(self.transitions) > 1000:
+            del self.transitions[:500]
+        self._out_transitions.append(tr)
+        self.state, self.reason, self._entered_s = state, reason, now
+        self._t = {}  # fix (b): timers and counters of the new state start from zero
+        if state == State.FINAL:
+            self.policy.reset()
+            self.permission = False  # a permission computed before the entry does not count
+        if state == State.FAILSAFE:
+            self.land_requested = False
+            h = self.geo.safety_height_m
+            self._target_m = max(self.p.small_cylinder_top_m, self._ref_m, h if h is not None else 0.0)
+        if state in (State.ABORT, State.FAILSAFE):
+            h = self.geo.safety_height_m
+            if h is not None and h > self._ref_m:
+                self._ref_m = h  # climb from where the vehicle is, never pull it down first
+        if state == State.HOVER and self.transitions and tr.from_state == State.TAKEOFF:
+            h = self.geo.safety_height_m
+            self._ref_m = h if h is not None else self.p.takeoff_handover_m
+        if state != State.TOUCHDOWN:
+            self._contact_s = None
+
+    def _fail(self, reason: str, now: float, back_to: State = State.ABORT) -> None:
+        """A failed landing step: go around (counted), or give up after max_retries (fix (a))."""
+        if self.retries >= self.p.max_retries:
+            self.land_requested = False
+            self._go(State.HOVER, f"gave up after {self.retries} go-arounds: {reason}; land again to retry", now)
+        else:
+            self.retries += 1
+            self._go(back_to, f"go-around {self.retries}/{self.p.max_retries}: {reason}", now)
+
+    def _timer(self, name: str, cond: bool, dt: float) -> float:
+        """Continuous time ``cond`` has held in this state (reset to 0 when it does not hold)."""
+        v = self._t.get(name, 0.0) + dt if cond else 0.0
+        self._t[name] = v
+        return v
+
+    def _ramp(self, target: float, dt: float, down_mps: float, up_mps: float) -> None:
+        """Move the height reference toward ``target``; the published rate is positive down."""
+        if self._ref_m > target:
+            self._ref_m = max(target, self._ref_m - down_mps * dt)
+            self._rate_mps = down_mps if self._ref_m > target else 0.0
+        elif self._ref_m < target:
+            self._ref_m = min(target, self._ref_m + up_mps * dt)
+            self._rate_mps = -up_mps if self._ref_m < target else 0.0
+        else:
+            self._rate_mps = 0.0
+
+    def _send(self, action: str, now: float, purpose: str, op_id: str = "", **kw: object) -> AutopilotCommand:
+        self._cmd_seq += 1
+        cmd = AutopilotCommand(stamp_s=now, sample_time_s=now, id=f"{self.id_prefix}-{self._cmd_seq}",
+                               action=action, **kw)  # type: ignore[arg-type]
+        self._pending[cmd.id] = _Pending(cmd, now, purpose, op_id)
+        self._out_cmds.append(cmd)
+        return cmd
+
+    def _answer(self, op_id: str, command: str, accepted: bool, reason: str, now: float) -> None:
+        self._out_results.append(CommandResult(stamp_s=now, sample_time_s=now, id=op_id, command=command,
+                                               accepted=accepted, service=SERVICE, result=0 if accepted else 4,
+                                               reason=reason))
+
+    # ------------------------------------------------------------------ perception
+    def _assess(self, inp: FsmInputs, now: float) -> None:
+        p = self.p
+        hl = Health()
+        need = FIX_RANK[p.min_fix]
+        deck, veh = inp.deck, inp.vehicle
+        if deck is None:
+            hl.problems.append("no deck estimate")
+        elif now - inp.deck_recv_s > p.deck_timeout_s:
+            hl.problems.append(f"deck estimate stale ({now - inp.deck_recv_s:.1f} s)")
+        elif not deck.valid:
+            hl.problems.append("deck estimate not valid")
+        elif deck.rtk_age_s > p.deck_max_rtk_age_s:
+            hl.problems.append(f"deck RTK {deck.rtk_age_s:.1f} s old (link?)")
+        elif FIX_RANK.get(deck.rtk_fix, 0) < need:
+            hl.problems.append(f"deck RTK {deck.rtk_fix} (need {p.min_fix})")
+        else:
+            hl.deck_ok = True
+        veh_fresh = veh is not None and now - inp.vehicle_recv_s <= p.vehicle_timeout_s
+        if veh is None:
+            hl.problems.append("no vehicle RTK")
+        elif not veh_fresh:
+            hl.problems.append(f"vehicle RTK stale ({now - inp.vehicle_recv_s:.1f} s)")
+        elif FIX_RANK.get(veh.fix, 0) < need:
+            hl.problems.append(f"vehicle RTK {veh.fix} (need {p.min_fix})")
+        else:
+            hl.vehicle_ok = True
+        st = inp.status
+        if st is None:
+            hl.problems.append("no autopilot status")
+        elif now - inp.status_recv_s > p.status_timeout_s:
+            hl.problems.append(f"autopilot status stale ({now - inp.status_recv_s:.1f} s)")
+        elif not st.connected or st.heartbeat_age_s > p.status_timeout_s:
+            hl.problems.append("autopilot link lost")
+        else:
+            hl.link_ok = True
+            hl.armed = st.armed
+            hl.on_ground = st.landed_state == "on_ground"
+            hl.guided = st.mode == "GUIDED"
+            if not hl.guided and self.state not in ON_GROUND:
+                hl.problems.append(f"autopilot in {st.mode}, not GUIDED")
+        self.health = hl
+
+        # geometry (NED about the RTK origin)
+        g = Geometry()
+        odo_fresh = inp.odometry is not None and now - inp.odometry_recv_s <= p.vehicle_timeout_s
+        if deck is not None:
+            if veh_fresh:
+                assert veh is not None
+                lag = max(-0.5, min(0.5, veh.sample_time_s - deck.sample_time_s))  # deck at the vehicle's epoch
+                dn = deck.north_m + deck.vn_mps * lag - veh.north_m
+                de = deck.east_m + deck.ve_mps * lag - veh.east_m
+                g.horizontal_error_m = math.hypot(dn, de)
+                g.height_m = deck.down_m + deck.vd_mps * lag - veh.down_m - p.vehicle_height_offset_m
+                g.safety_height_m = g.height_m
+                if veh.has_velocity:
+                    g.closing_mps = veh.vd_mps - deck.vd_mps
+                if odo_fresh:
+                    assert inp.odometry is not None
+                    self._odo_offset_down_m = veh.down_m - inp.odometry.down_m
+            elif odo_fresh and self._odo_offset_down_m is not None:
+                assert inp.odometry is not None
+                g.safety_height_m = (deck.down_m - (inp.odometry.down_m + self._odo_offset_down_m)
+                                     - p.vehicle_height_offset_m)
+                g.closing_mps = inp.odometry.vd_mps - deck.vd_mps
+        if g.height_m is not None and g.closing_mps is None:
+            if self._last_height is not None and now > self._last_height[0]:
+                g.closing_mps = -(g.height_m - self._last_height[1]) / (now - self._last_height[0])
+            self._last_height = (now, g.height_m)
+        self.geo = g
+
+    def _in_large(self) -> bool:
+        e = self.geo.horizontal_error_m
+        return e is not None and e <= self.p.large_cylinder_radius_m
+
+    def _in_small_radius(self) -> bool:
+        e = self.geo.horizontal_error_m
+        return e is not None and e <= self.p.small_cylinder_radius_m
+
+    # ------------------------------------------------------------------ autopilot results
+    def _handle_results(self, inp: FsmInputs, now: float) -> None:
+        results = [(r.id, r.accepted, r.reason or f"MAV_RESULT {r.result}") for r in inp.autopilot_results]
+        for pid, pend in list(self._pending.items()):
+            if now - pend.sent_s > self.p.autopilot_command_timeout_s:
+                results.append((pid, False, f"no answer from the autopilot in {self.p.autopilot_command_timeout_s:g} s"))
+        for rid, accepted, reason in results:
+            pend = self._pending.pop(rid, None)
+            if pend is None:
+                continue  # not ours, or answered already
+            action = pend.cmd.action
+            if pend.purpose == "takeoff":
+                self._on_takeoff_result(pend, accepted, reason, now)
+            elif pend.purpose == "contact_disarm":
+                if accepted:
+                    self._go(State.LANDED, f"contact, {action} accepted", now)
+                elif self.state == State.TOUCHDOWN:
+                    self._send("force_disarm", now, "contact_disarm")  # a moving deck may refuse a normal disarm
+            elif pend.purpose == "operator_disarm":
+                self._answer(pend.op_id, "disarm", accepted, "disarmed" if accepted else f"autopilot: {reason}", now)
+
+    def _on_takeoff_result(self, pend: _Pending, accepted: bool, reason: str, now: float) -> None:
+        if self.state != State.TAKEOFF:
+            return
+        action = pend.cmd.action
+        if not accepted:
+            self._abandon_takeoff(f"takeoff failed: {action} refused: {reason}", now)
+            return
+        if action == "arm":
+            self._armed_by_us = True
+        if action == "takeoff":
+            self._takeoff_accepted = True
+            if self._takeoff_op:
+                self._answer(self._takeoff_op, "takeoff", True, f"taking off to {self.p.takeoff_alt_m:g} m", now)
+                self._takeoff_op = ""
+        elif self._takeoff_steps:
+            nxt = self._takeoff_steps.pop(0)
+            self._send(nxt.action, now, "takeoff", mode=nxt.mode, altitude_m=nxt.altitude_m)
+
+    def _abandon_takeoff(self, reason: str, now: float) -> None:
+        if self._takeoff_op:
+            self._answer(self._takeoff_op, "takeoff", False, reason, now)
+            self._takeoff_op = ""
+        for pid in [k for k, v in self._pending.items() if v.purpose == "takeoff"]:
+            del self._pending[pid]
+        self._takeoff_steps = []
+        if self._armed_by_us or self.health.armed:
+            self._send("disarm", now, "cleanup_disarm")
+        self.land_requested = False
+        self._go(State.IDLE, reason, now)
+
+    # ------------------------------------------------------------------ operator commands
+    def _handle_command(self, cmd: OperatorCommand, now: float) -> None:
+        s, hl = self.state, self.health
+        name = cmd.command
+
+        def answer(ok: bool, why: str) -> None:
+            self._answer(cmd.id, name, ok, why, now)
+
+        if name == "takeoff":
+            if s not in ON_GROUND:
+                return answer(False, f"not on the ground ({s.value})")
+            if not hl.data_ok or not hl.link_ok:
+                return answer(False, f"unhealthy: {hl.why()}")
+            self._takeoff_op = cmd.id
+            self._takeoff_accepted = False
+            self._armed_by_us = False
+            self.land_requested = False
+            steps = [AutopilotCommand(stamp_s=now, sample_time_s=now, id="", action="arm"),
+                     AutopilotCommand(stamp_s=now, sample_time_s=now, id="", action="takeoff",
+                                      altitude_m=self.p.takeoff_alt_m)]
+            self._takeoff_steps = steps
+            self._go(State.TAKEOFF, f"operator takeoff ({cmd.source})", now)
+            self._send("set_mode", now, "takeoff", mode="GUIDED")
+            return None
+        if name == "land":
+            if s in ON_GROUND:
+                return answer(False, f"on the ground ({s.value}): take off first")
+            if s == State.FAILSAFE:
+                return answer(False, f"FAILSAFE ({hl.why()}): land again once in HOVER")
+            if s in (State.DESCENT, State.FINAL, State.TOUCHDOWN):
+                return answer(True, f"already landing ({s.value})")
+            if not hl.data_ok:
+                return answer(False, f"unhealthy: {hl.why()}")
+            self.land_requested = True
+            self.attempt += 1
+            self.retries = 0
+            if s == State.HOVER:
+                return answer(True, f"landing attempt {self.attempt}")
+            return answer(True, f"landing attempt {self.attempt} queued until HOVER ({s.value})")
+        if name == "abort":
+            if s in ON_GROUND:
+                return answer(False, f"not airborne ({s.value})")
+            self.land_requested = False
+            if s == State.TAKEOFF and not self._takeoff_accepted:
+                self._abandon_takeoff(f"operator abort ({cmd.source}): takeoff cancelled", now)
+                return answer(True, "takeoff cancelled")
+            if s == State.TOUCHDOWN and self._contact_s is not None:
+                return answer(False, "on the deck (contact): disarming")
+            if s == State.FAILSAFE:
+                return answer(True, "in FAILSAFE: holding above the small cylinder, land flag cleared")
+            if s != State.ABORT:
+                self._go(State.ABORT, f"operator abort ({cmd.source})", now)
+            return answer(True, "aborting: climbing to the hover height")
+        if name == "hold":
+            was = self.land_requested
+            self.land_requested = False
+            if s in (State.DESCENT, State.FINAL):
+                self._go(State.HOVER, f"land flag off ({cmd.source})", now)
+            elif s == State.TOUCHDOWN and self._contact_s is None:
+                self._go(State.ABORT, f"land flag off during touchdown ({cmd.source})", now)
+            return answer(True, "land flag cleared" if was else "no land request")
+        if name == "disarm":
+            on_ground_takeoff = s == State.TAKEOFF and hl.on_ground
+            if s not in ON_GROUND and not on_ground_takeoff:
+                return answer(False, f"airborne ({s.value}): disarm only on the ground")
+            if on_ground_takeoff:
+                if self._takeoff_op:
+                    self._answer(self._takeoff_op, "takeoff", False, "cancelled by disarm", now)
+                    self._takeoff_op = ""
+                for pid in [k for k, v in self._pending.items() if v.purpose == "takeoff"]:
+                    del self._pending[pid]
+                self._takeoff_steps = []
+                self._go(State.IDLE, f"operator disarm ({cmd.source}) during takeoff on the ground", now)
+            self._send("disarm", now, "operator_disarm", op_id=cmd.id)
+            return None  # answered with the autopilot's result
+        return answer(False, f"unknown command {name!r}")
+
+    # ------------------------------------------------------------------ the tick
+    def step(self, inputs: FsmInputs, now: float) -> FsmOutputs:
+        """Advance the machine to ``now`` (seconds, same clock as the receive times in ``inputs``)."""
+        self._out_cmds, self._out_results, self._out_transitions = [], [], []
+        if self._entered_s is None:
+            self._entered_s = now
+        dt = 0.0 if self._last_now is None else max(0.0, min(0.5, now - self._last_now))
+        self._last_now = now
+        self._assess(inputs, now)
+        self._handle_results(inputs, now)
+        for cmd in inputs.commands:
+            self._handle_command(cmd, now)
+        deck_fresh = inputs.deck if self.health.deck_ok else None
+        policy_ok = self.policy.step(deck_fresh, now)
+        self.permission = True if self.state == State.TOUCHDOWN else policy_ok
+        # a transition inside a tick runs the new state once more (dt = 0), so that the published reference
+        # always belongs to the published state
+        for i in range(4):
+            before = len(self._out_transitions)
+            self._run_state(now, dt if i == 0 else 0.0)
+            if len(self._out_transitions) == before:
+                break
+        self._enforce_safety()
+        return FsmOutputs(state=self._message(inputs, now), autopilot_commands=self._out_cmds,
+                          command_results=self._out_results, transitions=self._out_transitions)
+
+    def _run_state(self, now: float, dt: float) -> None:
+        p, hl, g = self.p, self.health, self.geo
+        s = self.state
+        elapsed = now - (self._entered_s if self._entered_s is not None else now)
+        h = g.height_m
+
+        # global rules for the airborne states
+        if s not in ON_GROUND and s != State.TAKEOFF and hl.link_ok and hl.armed is False:
+            if not (s == State.TOUCHDOWN and self._contact_s is not None):
+                self._go(State.IDLE, "autopilot disarmed", now)
+                s = self.state
+        if s in (State.HOVER, State.DESCENT, State.FINAL) and not hl.flight_ok:
+            self._go(State.FAILSAFE, hl.why(), now)
+            s = self.state
+        if s in (State.TOUCHDOWN, State.ABORT) and (not hl.link_ok or not hl.guided):
+            if not (s == State.TOUCHDOWN and self._contact_s is not None):
+                self._go(State.FAILSAFE, hl.why(), now)
+                s = self.state
+        if self._entered_s == now:
+            elapsed = 0.0
+
+        if s in ON_GROUND:
+            self._engaged, self._touchdown, self._filtered = False, False, True
+            self._ref_m = g.safety_height_m if g.safety_height_m is not None else 0.0
+            self._rate_mps = 0.0
+            if s == State.IDLE and hl.link_ok and hl.armed and not hl.on_ground and (
+                    g.safety_height_m is not None and g.safety_height_m > p.takeoff_handover_m):
+                self._go(State.FAILSAFE, "airborne while IDLE (service restarted in flight?): holding", now)
+            return
+
+        if s == State.TAKEOFF:
+            self._engaged, self._touchdown, self._filtered = False, False, True
+            self._ref_m = g.safety_height_m if g.safety_height_m is not None else 0.0
+            self._rate_mps = 0.0
+            if self._takeoff_accepted:
+                if not hl.link_ok or not hl.guided:
+                    self._go(State.FAILSAFE, f"during takeoff: {hl.why()}", now)
+                elif g.safety_height_m is not None and g.safety_height_m >= p.takeoff_handover_m:
+                    if hl.data_ok:
+                        self._go(State.HOVER, f"takeoff handover at {g.safety_height_m:.1f} m", now)
+                    else:
+                        self._go(State.FAILSAFE, f"takeoff handover with unhealthy data: {hl.why()}", now)
+            if self.state == State.TAKEOFF and elapsed > p.takeoff_timeout_s:
+                airborne = (g.safety_height_m is not None and g.safety_height_m > p.landed_height_m + 0.5) or (
+                    hl.link_ok and hl.armed and not hl.on_ground and self._takeoff_accepted)
+                if airborne:
+                    self._go(State.HOVER if hl.flight_ok else State.FAILSAFE,
+                             f"takeoff timeout ({p.takeoff_timeout_s:g} s): controller takes over", now)
+                else:
+                    self._abandon_takeoff(f"takeoff timeout ({p.takeoff_timeout_s:g} s) on the ground", now)
+            return
+
+        self._engaged = True
+        self._touchdown = False
+        if s == State.HOVER:
+            self._filtered = True
+            self._ramp(p.hover_height_m, dt, p.descent_rate_mps, p.climb_rate_mps)
+            if self.land_requested:
+                self._go(State.DESCENT, f"land requested (attempt {self.attempt}, retries {self.retries})", now)
+            return
+
+        if s == State.DESCENT:
+            self._filtered = True
+            self._ramp(p.small_cylinder_top_m, dt, p.descent_rate_mps, p.climb_rate_mps)
+            inside = self._in_large()
+            outside_s = self._timer("outside", not inside, dt)
+            inside_s = self._timer("inside", inside, dt)
+            if outside_s >= p.outside_large_timeout_s:
+                self._fail(f"outside the large cylinder for {p.outside_large_timeout_s:g} s "
+                           f"(error {g.horizontal_error_m or math.nan:.1f} m > {p.large_cylinder_radius_m:g} m)", now)
+            elif (h is not None and h <= p.small_cylinder_top_m + p.cylinder_height_tolerance_m
+                  and inside_s >= p.inside_large_required_s and self._in_small_radius()):
+                self._go(State.FINAL, f"at the small cylinder's top ({h:.1f} m), inside for {inside_s:.1f} s", now)
+            elif elapsed > p.descent_timeout_s:
+                self._fail(f"DESCENT timeout ({p.descent_timeout_s:g} s)", now)
+            return
+
+        if s == State.FINAL:
+            self._filtered = False
+            self._ramp(p.small_cylinder_bottom_m, dt, p.final_descent_rate_mps, p.climb_rate_mps)
+            out_s = self._timer("outside_small", not self._in_small_radius(), dt)
+            holding = (self._ref_m <= p.small_cylinder_bottom_m + 1e-9 and h is not None
+                       and abs(h - p.small_cylinder_bottom_m) <= p.hold_tolerance_m and self._in_small_radius())
+            hold_s = self._timer("hold", holding, dt)
+            if out_s > p.small_cylinder_exit_s or (out_s > 0 and p.small_cylinder_exit_s == 0):
+                self._fail(f"left the small cylinder (error {g.horizontal_error_m or math.nan:.1f} m > "
+                           f"{p.small_cylinder_radius_m:g} m)", now, back_to=State.DESCENT)
+            elif self.permission and hold_s >= p.final_hold_s:
+                self._go(State.TOUCHDOWN, f"land permission ({self.policy.name}: {self.policy.detail}) "
+                                          f"after holding {hold_s:.1f} s", now)
+            elif elapsed > p.final_timeout_s:
+                self._fail(f"FINAL timeout ({p.final_timeout_s:g} s) without permission", now)
+            return
+
+        if s == State.TOUCHDOWN:
+            self._filtered = False
+            self._touchdown = True
+            if self._t.get("started") is None:
+                self._t["started"] = 1.0
+                self._ref_m = min(self._ref_m, h) if h is not None else self._ref_m
+            self._ref_m = max(TOUCHDOWN_REF_FLOOR_M, self._ref_m - p.touchdown_descent_mps * dt)
+            self._rate_mps = p.touchdown_descent_mps
+            if self._contact_s is None:
+                contact_now = hl.link_ok and hl.on_ground
+                if not contact_now and h is not None and g.closing_mps is not None:
+                    contact_now = self._timer("low", h <= p.landed_height_m and abs(g.closing_mps)
+                                              <= p.landed_speed_mps, dt) >= p.landed_confirm_s
+                if contact_now:
+                    self._contact_s = now
+                    self.reason = f"contact at {h if h is not None else math.nan:.2f} m: disarming"
+                    self._send("disarm", now, "contact_disarm")
+                    return
+                out_s = self._timer("outside_deck", g.horizontal_error_m is None
+                                    or g.horizontal_error_m > p.deck_radius_m, dt)
+                if not hl.data_ok:
+                    self._fail(f"data lost before contact: {hl.why()}", now)
+                elif out_s > p.small_cylinder_exit_s or (out_s > 0 and p.small_cylinder_exit_s == 0):
+                    self._fail(f"left the deck radius before contact (error "
+                               f"{g.horizontal_error_m or math.nan:.1f} m > {p.deck_radius_m:g} m)", now)
+                elif elapsed > p.touchdown_timeout_s:
+                    self._fail(f"no contact within {p.touchdown_timeout_s:g} s", now)
+            else:
+                if hl.link_ok and hl.armed is False:
+                    self._go(State.LANDED, "contact, autopilot disarmed", now)
+                elif now - self._contact_s > p.disarm_timeout_s:
+                    self._go(State.LANDED, f"contact, disarm not confirmed within {p.disarm_timeout_s:g} s", now)
+                elif not any(v.purpose == "contact_disarm" for v in self._pending.values()):
+                    self._send("force_disarm", now, "contact_disarm")
+            return
+
+        if s == State.ABORT:
+            sh = g.safety_height_m
+            self._filtered = sh is not None and sh >= p.small_cylinder_top_m
+            self._ramp(p.hover_height_m, dt, p.descent_rate_mps, p.climb_rate_mps)
+            done = sh is not None and sh >= p.hover_height_m - p.abort_height_tolerance_m
+            if done or elapsed > p.abort_timeout_s:
+                why = "climb done" if done else f"ABORT timeout ({p.abort_timeout_s:g} s)"
+                if hl.flight_ok:
+                    self._go(State.HOVER, why, now)
+                else:
+                    self._go(State.FAILSAFE, f"{why}; {hl.why()}", now)
+            return
+
+        if s == State.FAILSAFE:
+            self._filtered = True
+            self._ramp(self._target_m, dt, p.descent_rate_mps, p.climb_rate_mps)
+            ok_s = self._timer("healthy", hl.flight_ok, dt)
+            if hl.flight_ok and ok_s >= p.failsafe_recover_s:
+                self._go(State.HOVER, f"data healthy for {p.failsafe_recover_s:g} s: land again to land", now)
+            return
+
+    def _enforce_safety(self) -> None:
+        """Never a reference below the small cylinder's top on unhealthy data (outside TOUCHDOWN contact)."""
+        if not self._engaged:
+            return
+        if self.state == State.TOUCHDOWN and self._contact_s is not None:
+            return
+        if not self.health.data_ok and self._ref_m < self.p.small_cylinder_top_m:
+            self._ref_m = self.p.small_cylinder_top_m
+            self._rate_mps = min(self._rate_mps, 0.0)
+            self._touchdown = False
+
+    def _message(self, inp: FsmInputs, now: float) -> FsmState:
+        p, g = self.p, self.geo
+        e = g.horizontal_error_m
+        h = g.height_m if g.height_m is not None else g.safety_height_m
+        tol = p.cylinder_height_tolerance_m
+        in_large = e is not None and h is not None and e <= p.large_cylinder_radius_m and (
+            -tol <= h <= p.hover_height_m + tol)
+        in_small = e is not None and h is not None and e <= p.small_cylinder_radius_m and (
+            p.small_cylinder_bottom_m - tol <= h <= p.small_cylinder_top_m + tol)
+        return FsmState(
+            stamp_s=now, sample_time_s=inp.vehicle.sample_time_s if inp.vehicle is not None else now,
+            state=self.state.value, time_in_state_s=now - (self._entered_s or now),
+            land_requested=self.land_requested, land_permission=self.permission,
+            permission_policy=self.policy.name, retries=self.retries, attempt=self.attempt, reason=self.reason,
+            data_ok=self.health.data_ok, engaged=self._engaged, height_ref_m=self._ref_m,
+            descent_rate_mps=self._rate_mps, use_filtered_deck=self._filtered, touchdown=self._touchdown,
+            horizontal_error_m=e if e is not None else 0.0, height_above_deck_m=h if h is not None else 0.0,
+            in_large_cylinder=in_large, in_small_cylinder=in_small)

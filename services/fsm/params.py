@@ -1,0 +1,104 @@
+"""Parameters of the landing state machine (``deckland run fsm``), all live-editable.
+
+Heights are above the deck (the deck's NED down minus the vehicle's NED down), horizontal distances are from the deck
+centre in the NED horizontal plane. The cylinders are the thesis's Fig 5.3 boundaries, tied to the deck:
+
+- large cylinder: radius ``large_cylinder_radius_m`` from the deck up to ``hover_height_m`` (not strict: DESCENT may leave
+  it for less than ``outside_large_timeout_s``);
+- small (strict) cylinder: radius ``small_cylinder_radius_m`` from ``small_cylinder_bottom_m`` (the FINAL hold height)
+  to ``small_cylinder_top_m``. The thesis compared with the 3 m *diameter*; here every radius is a radius (fix).
+"""
+
+from __future__ import annotations
+
+from deckland.shared.params import Choice, Float, Int, Params
+
+#: RTK fix names that may be required by ``min_fix``, best first
+FIX_CHOICES = ("fix", "float", "dgps", "single")
+
+
+class FsmParams(Params, kw_only=True):
+    # ---------------------------------------------------------------- publishing
+    publish_rate_hz: Float("Hz", 10.0, 100.0, "Rate of FsmState messages (the core steps at the loop rate)") = 20.0
+
+    # ---------------------------------------------------------------- geometry (cylinders tied to the deck)
+    deck_radius_m: Float("m", 0.3, 20.0, "Radius of the landing deck; leaving it in TOUCHDOWN before contact aborts") = 1.5
+    large_cylinder_radius_m: Float("m", 0.3, 50.0, "Radius of the large cylinder (DESCENT boundary)") = 1.5
+    small_cylinder_radius_m: Float("m", 0.2, 20.0, "Radius of the small strict cylinder (FINAL boundary)") = 1.5
+    hover_height_m: Float("m", 3.0, 100.0, "HOVER height above the deck = top of the large cylinder") = 15.0
+    small_cylinder_top_m: Float("m", 1.0, 50.0,
+                                "Top of the small cylinder above the deck; never below it on unhealthy data") = 4.0
+    small_cylinder_bottom_m: Float("m", 0.5, 20.0, "Bottom of the small cylinder = FINAL hold height above the deck") = 2.0
+    cylinder_height_tolerance_m: Float("m", 0.0, 5.0,
+                                       "Vertical slack of the published in-cylinder flags and of FINAL entry") = 0.3
+
+    # ---------------------------------------------------------------- speeds
+    descent_rate_mps: Float("m/s", 0.1, 2.5, "DESCENT: rate at which the reference is lowered (filtered deck)") = 1.0
+    final_descent_rate_mps: Float("m/s", 0.05, 2.0, "FINAL: rate down to the hold height (raw deck)") = 0.3
+    touchdown_descent_mps: Float("m/s", 0.05, 2.5,
+                                 "TOUCHDOWN: descent rate relative to the deck (thesis 0.1, fix (d): 0.6-1.0)") = 0.6
+    climb_rate_mps: Float("m/s", 0.1, 4.0, "Rate at which the reference is raised (HOVER, ABORT, FAILSAFE)") = 1.0
+
+    # ---------------------------------------------------------------- timers (thesis sec 5.4.3)
+    outside_large_timeout_s: Float("s", 0.1, 30.0, "DESCENT: continuous time outside the large cylinder -> go-around") = 3.0
+    inside_large_required_s: Float("s", 0.0, 30.0,
+                                   "DESCENT: continuous time inside the large cylinder needed to enter FINAL") = 3.0
+    small_cylinder_exit_s: Float("s", 0.0, 5.0,
+                                 "FINAL/TOUCHDOWN: continuous time outside the radius that counts as leaving it") = 0.3
+    final_hold_s: Float("s", 0.0, 30.0, "FINAL: time held at the hold height inside the small cylinder before "
+                                        "TOUCHDOWN may start (fix (b))") = 2.0
+    hold_tolerance_m: Float("m", 0.05, 2.0, "FINAL: |height - hold height| that counts as holding") = 0.4
+    max_retries: Int("", 0, 20, "Go-arounds (back-transitions) per land command before giving up (fix (a))") = 3
+
+    # ---------------------------------------------------------------- per-state timeouts (each has a defined exit)
+    takeoff_timeout_s: Float("s", 5.0, 300.0, "TAKEOFF: -> HOVER if airborne, else IDLE (disarm)") = 40.0
+    descent_timeout_s: Float("s", 5.0, 600.0, "DESCENT: -> go-around") = 60.0
+    final_timeout_s: Float("s", 5.0, 600.0, "FINAL: no permission in time -> go-around") = 60.0
+    touchdown_timeout_s: Float("s", 2.0, 120.0, "TOUCHDOWN: no contact in time -> go-around") = 15.0
+    abort_timeout_s: Float("s", 5.0, 300.0, "ABORT: climb not finished in time -> HOVER anyway") = 40.0
+    abort_height_tolerance_m: Float("m", 0.1, 5.0, "ABORT ends when this close below the hover height") = 1.0
+    disarm_timeout_s: Float("s", 1.0, 60.0, "After contact: disarm not confirmed in time -> LANDED with a reason") = 8.0
+    autopilot_command_timeout_s: Float("s", 0.5, 30.0, "Wait for each autopilot CommandResult") = 3.0
+
+    # ---------------------------------------------------------------- data health (FAILSAFE)
+    deck_timeout_s: Float("s", 0.05, 10.0, "DeckState older than this (receive time) is stale") = 0.5
+    vehicle_timeout_s: Float("s", 0.05, 10.0, "Vehicle RtkSolution older than this (receive time) is stale") = 0.6
+    status_timeout_s: Float("s", 0.1, 10.0, "AutopilotStatus / autopilot heartbeat older than this is stale") = 2.0
+    deck_max_rtk_age_s: Float("s", 0.1, 10.0, "DeckState.rtk_age_s above this is stale (lost link to the deck)") = 1.0
+    min_fix: Choice("Worst RTK fix (vehicle and deck) allowed to descend below the small cylinder top", *FIX_CHOICES) = "fix"
+    failsafe_recover_s: Float("s", 0.0, 60.0, "FAILSAFE: data healthy this long -> HOVER (a new land command needed)") = 3.0
+
+    # ---------------------------------------------------------------- takeoff / contact
+    takeoff_alt_m: Float("m", 1.0, 50.0, "Autopilot takeoff altitude above home") = 5.0
+    takeoff_handover_m: Float("m", 0.5, 50.0, "TAKEOFF -> HOVER once this high above the deck") = 3.0
+    landed_height_m: Float("m", 0.0, 2.0, "Contact: height above the deck below this ...") = 0.3
+    landed_speed_mps: Float("m/s", 0.0, 2.0, "... with |closing speed| below this ...") = 0.25
+    landed_confirm_s: Float("s", 0.0, 10.0, "... for this long (or the autopilot reports on_ground)") = 0.5
+    vehicle_height_offset_m: Float("m", -2.0, 2.0, "Height of the vehicle's RTK position above its landing gear, "
+                                                   "subtracted from the measured height above the deck") = 0.0
+
+    # ---------------------------------------------------------------- land permission
+    permission_policy: Choice("Land permission policy (see policies.py)", "predictive", "thesis") = "predictive"
+    thesis_sample_period_s: Float("s", 0.1, 5.0, "thesis: time between deck-height samples") = 1.0
+    thesis_samples: Int("", 2, 10, "thesis: samples in a row that must pass (thesis 4)") = 4
+    thesis_max_rise_m: Float("m", 0.0, 2.0, "thesis: allowed rise between two samples (thesis 0.2)") = 0.2
+    max_deck_rise_mps: Float("m/s", 0.0, 3.0,
+                             "predictive: max predicted upward deck velocity during the final push") = 0.3
+    max_closing_speed_mps: Float("m/s", 0.1, 3.0, "predictive: max predicted closing speed at contact") = 0.9
+    deck_tracking_fraction: Float("", 0.0, 1.0, "predictive: fraction of the deck's vertical velocity the vehicle "
+                                                "follows during the push (0 = worst case, none)") = 0.8
+    decision_latency_s: Float("s", 0.0, 2.0, "predictive: delay between permission and the start of the push") = 0.2
+    contact_margin_s: Float("s", 0.0, 3.0, "predictive: time after predicted contact still checked for deck rise") = 0.5
+    max_forecast_latency_s: Float("s", 0.0, 3.0, "predictive: forecasts older than this are refused") = 1.0
+    vehicle_max_descent_mps: Float("m/s", 0.5, 5.0, "predictive: vehicle descent speed limit (Table 2.1: 2.5)") = 2.5
+
+    def __post_init__(self) -> None:
+        problems = []
+        if not self.small_cylinder_bottom_m < self.small_cylinder_top_m < self.hover_height_m:
+            problems.append("need small_cylinder_bottom_m < small_cylinder_top_m < hover_height_m")
+        if self.takeoff_handover_m > self.takeoff_alt_m:
+            problems.append("takeoff_handover_m must not exceed takeoff_alt_m")
+        if self.landed_height_m >= self.small_cylinder_bottom_m:
+            problems.append("landed_height_m must be below small_cylinder_bottom_m")
+        if problems:
+            raise ValueError("; ".join(problems))

@@ -1,0 +1,666 @@
+"""Pure-core tests of the landing state machine: transitions, back-transitions, timeouts, the thesis's defects
+(a) and (b) made impossible, and the safety rules. A small synthetic world closes the loop: a deck heaving as a
+sinusoid, a vehicle that follows the FSM's height reference with a first-order lag, and an autopilot that answers
+commands like ArduCopter's GUIDED interface would."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from deckland.services.fsm.core import FsmInputs, LandingFsm, State
+from deckland.services.fsm.params import FsmParams
+from deckland.shared.messages import (
+    DECK_FORECAST_LEN,
+    DECK_FORECAST_STEP_S,
+    AutopilotStatus,
+    CommandResult,
+    DeckState,
+    OperatorCommand,
+    RtkSolution,
+)
+
+DT = 0.05
+
+
+class World:
+    """Deck + vehicle + autopilot, in NED about the RTK origin. The deck's mean down is ``deck_mean_down``."""
+
+    def __init__(self, heave_amp_m: float = 0.0, heave_period_s: float = 8.0, error_m: float = 0.0,
+                 t0: float = 1_000_000.0, tau_s: float = 0.4) -> None:
+        self.t = t0
+        self.amp, self.w = heave_amp_m, 2 * math.pi / heave_period_s
+        self.deck_mean_down = -5.0  # the deck is 5 m above the origin
+        self.error_m = error_m  # the vehicle sits this far north of the deck centre (controller error)
+        self.tau = tau_s
+        self.veh_down = self.deck_down(t0)
+        self.veh_vd = 0.0
+        self.armed, self.mode, self.on_deck = False, "STABILIZE", True
+        self.takeoff_alt = 0.0
+        self.home_down = self.veh_down
+        self.refuse: set[str] = set()  # autopilot actions to refuse
+        self.silent: set[str] = set()  # autopilot actions never answered
+        self.results: list[CommandResult] = []
+        self.sent: list = []
+        self.deck_ok = self.vehicle_ok = self.status_ok = True
+        self.fix = "fix"
+        self.contact_vd: float | None = None
+
+    def deck_down(self, t: float) -> float:
+        return self.deck_mean_down - self.amp * math.sin(self.w * (t - 1_000_000.0))
+
+    def deck_vd(self, t: float) -> float:
+        return -self.amp * self.w * math.cos(self.w * (t - 1_000_000.0))
+
+    def height(self) -> float:
+        return self.deck_down(self.t) - self.veh_down
+
+    def inputs(self, commands: list[OperatorCommand] | None = None) -> FsmInputs:
+        t = self.t
+        fc = [self.deck_down(t + k * DECK_FORECAST_STEP_S) for k in range(DECK_FORECAST_LEN)]
+        deck = DeckState(stamp_s=t, sample_time_s=t, valid=True, north_m=0.0, east_m=0.0, down_m=self.deck_down(t),
+                         vn_mps=0.0, ve_mps=0.0, vd_mps=self.deck_vd(t), down_filtered_m=self.deck_mean_down,
+                         mean_down_m=self.deck_mean_down, heave_up_m=self.deck_mean_down - self.deck_down(t),
+                         heave_sigma_m=self.amp / math.sqrt(2), heading_rad=0.0, speed_mps=0.0,
+                         forecast_down_m=fc, rtk_fix="fix", rtk_age_s=0.1)
+        veh = RtkSolution(stamp_s=t, sample_time_s=t, rover="hexa1", fix=self.fix, quality=1, num_sats=14,
+                          lat_deg=63.0, lon_deg=10.0, height_m=50.0, north_m=self.error_m, east_m=0.0,
+                          down_m=self.veh_down, has_velocity=True, vd_mps=self.veh_vd, sd_north_m=0.01,
+                          sd_east_m=0.01, sd_down_m=0.02, age_s=0.5, ratio=10.0, source_format="llh")
+        st = AutopilotStatus(stamp_s=t, sample_time_s=t, connected=True, mode=self.mode, custom_mode=4,
+                             armed=self.armed, system_status=4,
+                             landed_state="on_ground" if self.on_deck else "in_air")
+        results, self.results = self.results, []
+        return FsmInputs(deck=deck, deck_recv_s=t if self.deck_ok else t - 100, vehicle=veh,
+                         vehicle_recv_s=t if self.vehicle_ok else t - 100, status=st,
+                         status_recv_s=t if self.status_ok else t - 100, commands=commands or [],
+                         autopilot_results=results)
+
+    def autopilot(self, cmds) -> None:
+        for c in cmds:
+            self.sent.append(c)
+            if c.action in self.silent:
+                continue
+            ok = c.action not in self.refuse
+            if ok:
+                if c.action == "set_mode":
+                    self.mode = c.mode
+                elif c.action == "arm":
+                    self.armed = True
+                elif c.action == "takeoff":
+                    ok = self.armed and self.mode == "GUIDED"
+                    self.takeoff_alt = c.altitude_m if ok else 0.0
+                elif c.action == "disarm":
+                    ok = self.on_deck
+                    self.armed = self.armed and not ok
+                elif c.action == "force_disarm":
+                    self.armed = False
+            self.results.append(CommandResult(stamp_s=self.t, sample_time_s=self.t, id=c.id, command=c.action,
+                                              accepted=ok, service="mavlink-gateway", result=0 if ok else 4,
+                                              reason="" if ok else "refused"))
+
+    def advance(self, fsm_state, dt: float = DT) -> None:
+        self.t += dt
+        prev = self.veh_down
+        if not self.armed:
+            target = self.veh_down
+        elif fsm_state.engaged:
+            target = self.deck_down(self.t) - fsm_state.height_ref_m
+        elif self.takeoff_alt > 0:
+            target = self.home_down - self.takeoff_alt
+        else:
+            target = self.veh_down
+        if self.armed or not self.on_deck:
+            self.veh_down += (target - self.veh_down) * min(1.0, dt / self.tau)
+        # vertical speed limits of the hexa (Table 2.1)
+        self.veh_down = min(max(self.veh_down, prev - 4.0 * dt), prev + 2.5 * dt)
+        self.veh_vd = (self.veh_down - prev) / dt
+        deck = self.deck_down(self.t)
+        if self.veh_down >= deck:
+            if not self.on_deck:
+                self.contact_vd = self.veh_vd - self.deck_vd(self.t)
+            self.veh_down, self.on_deck = deck, True
+            self.veh_vd = self.deck_vd(self.t)
+        elif deck - self.veh_down > 0.05:
+            self.on_deck = False
+
+
+def cmd(name: str, i: int = 0) -> OperatorCommand:
+    return OperatorCommand(stamp_s=0.0, sample_time_s=0.0, id=f"{name}-{i}", command=name, source="test")
+
+
+class Run:
+    """Close the loop between a LandingFsm and a World; records every state message and result."""
+
+    def __init__(self, params: FsmParams | None = None, **world) -> None:
+        self.p = params or FsmParams()
+        self.fsm = LandingFsm(self.p)
+        self.w = World(**world)
+        self.msgs = []
+        self.results: list[CommandResult] = []
+        self.queue: list[OperatorCommand] = []
+        self.out = self.fsm.step(self.w.inputs(), self.w.t)
+
+    def send(self, name: str) -> None:
+        self.queue.append(cmd(name, len(self.results) + len(self.queue)))
+
+    def tick(self) -> None:
+        inp = self.w.inputs(self.queue)
+        self.queue = []
+        self.out = self.fsm.step(inp, self.w.t)
+        self.msgs.append(self.out.state)
+        self.results.extend(self.out.command_results)
+        self.w.autopilot(self.out.autopilot_commands)
+        self.w.advance(self.out.state)
+
+    def until(self, pred, timeout_s: float, what: str):
+        n = int(timeout_s / DT)
+        for _ in range(n):
+            self.tick()
+            if pred(self):
+                return
+        pytest.fail(f"timed out after {timeout_s} s waiting for {what}; state {self.fsm.state}, "
+                    f"reason {self.fsm.reason!r}, transitions {self.path()}")
+
+    def run(self, seconds: float) -> None:
+        for _ in range(int(seconds / DT)):
+            self.tick()
+
+    def path(self) -> list[str]:
+        return [tr.to_state.value for tr in self.fsm.transitions]
+
+    def state(self) -> State:
+        return self.fsm.state
+
+    def to_hover(self) -> None:
+        self.send("takeoff")
+        self.until(lambda r: r.state() == State.HOVER, 30, "HOVER after takeoff")
+        self.until(lambda r: r.w.height() > self.p.hover_height_m - 0.3, 40, "hover height")
+
+
+def in_state(s: State):
+    return lambda r: r.state() == s
+
+
+# ---------------------------------------------------------------------------------------------- happy path
+
+
+def test_happy_path_idle_to_landed_on_a_heaving_deck():
+    r = Run(heave_amp_m=0.8, heave_period_s=8.0)
+    assert r.state() == State.IDLE and not r.out.state.engaged
+    r.to_hover()
+    assert [c.action for c in r.w.sent[:3]] == ["set_mode", "arm", "takeoff"]
+    assert r.w.sent[0].mode == "GUIDED" and r.w.sent[2].altitude_m == pytest.approx(r.p.takeoff_alt_m)
+    tk = [x for x in r.results if x.command == "takeoff"]
+    assert len(tk) == 1 and tk[0].accepted and tk[0].service == "fsm"
+    r.send("land")
+    r.until(in_state(State.LANDED), 120, "LANDED")
+    assert r.path() == ["TAKEOFF", "HOVER", "DESCENT", "FINAL", "TOUCHDOWN", "LANDED"]
+    assert not r.out.state.engaged and not r.w.armed
+    # the references the controller got along the way
+    by_state: dict[str, list] = {}
+    for m in r.msgs:
+        by_state.setdefault(m.state, []).append(m)
+    assert all(m.use_filtered_deck for m in by_state["DESCENT"])
+    assert max(m.descent_rate_mps for m in by_state["DESCENT"]) == pytest.approx(r.p.descent_rate_mps)
+    assert min(m.height_ref_m for m in by_state["DESCENT"]) >= r.p.small_cylinder_top_m - 1e-9
+    assert not any(m.use_filtered_deck for m in by_state["FINAL"])
+    assert min(m.height_ref_m for m in by_state["FINAL"]) == pytest.approx(r.p.small_cylinder_bottom_m)
+    assert all(m.touchdown and m.descent_rate_mps == r.p.touchdown_descent_mps for m in by_state["TOUCHDOWN"])
+    assert by_state["TOUCHDOWN"][0].height_ref_m <= r.p.small_cylinder_bottom_m + r.p.hold_tolerance_m
+    # FINAL lasted at least the descent from 4 m to 2 m plus the hold
+    assert len(by_state["FINAL"]) * DT >= (2.0 / r.p.final_descent_rate_mps) + r.p.final_hold_s - 0.5
+    # a soft contact (the predictive policy avoided a rising deck)
+    assert r.w.contact_vd is not None and r.w.contact_vd < r.p.max_closing_speed_mps + 0.2
+    assert all(m.retries == 0 and m.attempt == 1 for m in by_state["LANDED"])
+    assert all(m.data_ok for m in r.msgs)
+
+
+def test_thesis_policy_also_lands_on_a_calm_deck():
+    r = Run(FsmParams(permission_policy="thesis"), heave_amp_m=0.0)
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.LANDED), 120, "LANDED")
+    assert r.out.state.permission_policy == "thesis"
+    assert r.path()[-3:] == ["FINAL", "TOUCHDOWN", "LANDED"]
+
+
+def test_force_disarm_when_a_normal_disarm_is_refused():
+    r = Run()
+    r.to_hover()
+    r.w.refuse.add("disarm")
+    r.send("land")
+    r.until(in_state(State.LANDED), 120, "LANDED")
+    actions = [c.action for c in r.w.sent]
+    assert actions[-2:] == ["disarm", "force_disarm"] and not r.w.armed
+
+
+# ---------------------------------------------------------------------------------------------- takeoff
+
+
+@pytest.mark.parametrize("refused", ["set_mode", "arm", "takeoff"])
+def test_takeoff_step_refused_returns_to_idle_with_reason(refused):
+    r = Run()
+    r.w.refuse.add(refused)
+    r.send("takeoff")
+    r.run(1.0)
+    assert r.state() == State.IDLE
+    tk = [x for x in r.results if x.command == "takeoff"]
+    assert len(tk) == 1 and not tk[0].accepted and refused in tk[0].reason
+    assert refused in r.out.state.reason
+    if refused == "takeoff":  # it had armed: disarm again
+        assert r.w.sent[-1].action == "disarm"
+
+
+def test_takeoff_without_autopilot_answer_times_out_to_idle():
+    r = Run()
+    r.w.silent.add("arm")
+    r.send("takeoff")
+    r.run(r.p.autopilot_command_timeout_s + 0.5)
+    assert r.state() == State.IDLE and "no answer" in r.fsm.reason
+
+
+def test_takeoff_refused_without_healthy_data():
+    r = Run()
+    r.w.fix = "float"
+    r.send("takeoff")
+    r.run(0.2)
+    assert r.state() == State.IDLE and not r.results[0].accepted and "float" in r.results[0].reason
+
+
+def test_takeoff_timeout_on_the_ground_goes_idle_and_disarms():
+    p = FsmParams(takeoff_timeout_s=5.0)
+    r = Run(p, tau_s=1e9)  # the autopilot accepts the takeoff but the vehicle never lifts off
+    r.send("takeoff")
+    r.run(5.5)
+    assert r.state() == State.IDLE and "timeout" in r.fsm.reason and r.w.sent[-1].action == "disarm"
+    assert "IDLE" in r.out.state.state and not r.out.state.engaged
+
+
+def test_takeoff_timeout_in_the_air_hands_over_to_the_controller():
+    p = FsmParams(takeoff_timeout_s=5.0)
+    r = Run(p)
+    r.send("takeoff")
+    r.run(0.3)
+    r.w.takeoff_alt = 0.0  # the climb stalls about a metre up, below the handover height
+    r.run(5.5)
+    assert r.path() == ["TAKEOFF", "HOVER"] and "takeoff timeout" in r.fsm.reason
+    assert r.out.state.engaged
+
+
+def test_land_during_takeoff_is_queued():
+    r = Run()
+    r.send("takeoff")
+    r.run(0.5)
+    r.send("land")
+    r.run(0.2)
+    assert r.results[-1].command == "land" and r.results[-1].accepted and "queued" in r.results[-1].reason
+    r.until(in_state(State.DESCENT), 30, "DESCENT after the handover")
+    assert "HOVER" in r.path()
+
+
+# ---------------------------------------------------------------------------------------------- back-transitions
+
+
+def test_descent_outside_large_cylinder_goes_around_and_defect_a_is_bounded():
+    """Defect (a): the error held above the limit with the land flag on -> at most max_retries go-arounds."""
+    p = FsmParams(max_retries=3)
+    r = Run(p)
+    r.to_hover()
+    r.w.error_m = 4.0  # like the field test of Fig 7.10
+    r.send("land")
+    r.until(lambda r: not r.fsm.land_requested, 200, "giving up")
+    r.run(30.0)  # and nothing more happens
+    path = r.path()
+    assert path.count("ABORT") == 3 and path.count("DESCENT") == 4
+    assert r.state() == State.HOVER and not r.out.state.land_requested
+    assert "gave up after 3" in r.out.state.reason
+    assert r.out.state.retries == 3 and r.out.state.attempt == 1
+    # a new land command starts a new attempt with fresh retries
+    r.send("land")
+    r.run(0.2)
+    assert r.out.state.attempt == 2 and r.out.state.retries == 0 and r.state() == State.DESCENT
+
+
+def test_go_around_climbs_back_to_hover_then_descends_again():
+    r = Run()
+    r.to_hover()
+    r.send("land")
+    r.until(lambda r: r.w.height() < 10.0, 30, "descending")
+    r.w.error_m = 3.0
+    r.until(in_state(State.ABORT), 5, "ABORT")
+    assert "outside the large cylinder" in r.fsm.reason and r.out.state.retries == 1
+    r.w.error_m = 0.2
+    r.run(0.5)
+    assert r.out.state.descent_rate_mps < 0 and not r.out.state.touchdown
+    # the land flag is still on: HOVER hands over to DESCENT in the same tick
+    r.until(lambda r: r.path()[-3:] == ["ABORT", "HOVER", "DESCENT"], 30, "HOVER then DESCENT after the climb")
+    assert r.w.height() >= r.p.hover_height_m - r.p.abort_height_tolerance_m - 0.1
+    assert r.out.state.retries == 1 and r.out.state.attempt == 1
+
+
+def test_short_excursion_outside_large_cylinder_is_tolerated():
+    r = Run()
+    r.to_hover()
+    r.send("land")
+    r.run(2.0)
+    r.w.error_m = 3.0
+    r.run(r.p.outside_large_timeout_s - 0.5)
+    r.w.error_m = 0.0
+    r.run(1.0)
+    assert r.state() == State.DESCENT and r.out.state.retries == 0
+
+
+def test_descent_needs_three_continuous_seconds_inside_before_final():
+    r = Run()
+    r.to_hover()
+    r.send("land")
+    r.until(lambda r: r.w.height() < 4.6, 40, "near the small cylinder top")
+    r.w.error_m = 2.0  # outside the large cylinder ...
+    r.run(2.0)  # ... but less than the timeout
+    r.w.error_m = 0.0
+    r.run(r.p.inside_large_required_s - 0.5)
+    assert r.state() == State.DESCENT  # not yet: the inside timer restarted
+    assert r.out.state.height_ref_m >= r.p.small_cylinder_top_m - 1e-9
+    r.until(in_state(State.FINAL), 2, "FINAL")
+
+
+def test_final_leaving_small_cylinder_goes_back_to_descent():
+    r = Run()
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.FINAL), 40, "FINAL")
+    r.run(1.0)
+    r.w.error_m = 1.8
+    r.until(in_state(State.DESCENT), 2, "back to DESCENT")
+    assert "left the small cylinder" in r.fsm.reason and r.out.state.retries == 1
+    r.w.error_m = 0.0
+    r.until(in_state(State.FINAL), 20, "FINAL again")
+    assert r.path()[-3:] == ["FINAL", "DESCENT", "FINAL"]
+
+
+def test_final_descent_loop_is_bounded_too():
+    p = FsmParams(max_retries=2)
+    r = Run(p)
+    r.to_hover()
+    r.send("land")
+    for _ in range(3):
+        r.until(in_state(State.FINAL), 60, "FINAL")
+        r.w.error_m = 1.8
+        r.until(lambda r: r.state() != State.FINAL, 2, "leaving FINAL")
+        r.w.error_m = 0.0
+    assert r.state() == State.HOVER and not r.fsm.land_requested and "gave up after 2" in r.fsm.reason
+
+
+def test_land_flag_off_returns_to_hover_from_descent_and_final():
+    for stop_in in (State.DESCENT, State.FINAL):
+        r = Run()
+        r.to_hover()
+        r.send("land")
+        r.until(lambda r, s=stop_in: r.state() == s and r.w.height() < 12.0, 60, stop_in.value)
+        r.send("hold")
+        r.run(0.2)
+        assert r.state() == State.HOVER and not r.fsm.land_requested, stop_in
+        assert r.results[-1].command == "hold" and r.results[-1].accepted
+        r.run(1.0)
+        assert r.out.state.descent_rate_mps == pytest.approx(-r.p.climb_rate_mps)
+
+
+def test_operator_abort_from_final_climbs_and_clears_land():
+    r = Run()
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.FINAL), 60, "FINAL")
+    r.send("abort")
+    r.run(0.2)
+    assert r.state() == State.ABORT and not r.fsm.land_requested and r.out.state.retries == 0
+    r.until(in_state(State.HOVER), 40, "HOVER")
+    r.run(5.0)
+    assert r.state() == State.HOVER
+
+
+def test_final_timeout_without_permission_goes_around():
+    # a deck that rises all the time: the predictive policy never permits
+    p = FsmParams(final_timeout_s=8.0, max_retries=1)
+    r = Run(p)
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.FINAL), 60, "FINAL")
+    r.w.deck_mean_down_rate = None
+    base, t0 = r.w.deck_mean_down, r.w.t
+    r.w.deck_down = lambda t: base - 0.5 * (t - t0)  # type: ignore[method-assign]
+    r.w.deck_vd = lambda t: -0.5  # type: ignore[method-assign]
+    r.until(in_state(State.ABORT), 10, "ABORT on the FINAL timeout")
+    assert "FINAL timeout" in r.fsm.reason and not r.fsm.permission
+
+
+def test_touchdown_leaving_the_deck_radius_aborts():
+    # a slow push, to have time (the predictive policy refuses pushes slower than its forecast allows)
+    p = FsmParams(touchdown_descent_mps=0.1, final_hold_s=0.5, permission_policy="thesis")
+    r = Run(p)
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.TOUCHDOWN), 90, "TOUCHDOWN")
+    r.w.error_m = 1.7
+    r.until(in_state(State.ABORT), 2, "ABORT")
+    assert "deck radius" in r.fsm.reason
+    r.run(1.0)
+    assert r.out.state.descent_rate_mps < 0 and not r.out.state.touchdown
+
+
+def test_touchdown_timeout_without_contact_aborts():
+    p = FsmParams(touchdown_timeout_s=3.0, touchdown_descent_mps=0.1, final_hold_s=0.5, permission_policy="thesis")
+    r = Run(p)
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.TOUCHDOWN), 90, "TOUCHDOWN")
+    r.until(in_state(State.ABORT), 4, "ABORT")
+    assert "no contact within 3" in r.fsm.reason
+
+
+def test_abort_timeout_goes_to_hover():
+    p = FsmParams(abort_timeout_s=5.0)
+    r = Run(p, tau_s=1e9)  # the vehicle does not move at all
+    r.to_hover_fast = None
+    r.w.veh_down = r.w.deck_down(r.w.t) - 8.0
+    r.w.armed, r.w.mode, r.w.on_deck = True, "GUIDED", False
+    r.fsm.state = State.HOVER  # start airborne, then the operator aborts
+    r.tick()
+    r.send("abort")
+    r.run(0.2)
+    assert r.state() == State.ABORT
+    r.until(in_state(State.HOVER), 6, "HOVER after the ABORT timeout")
+    assert "ABORT timeout" in r.fsm.reason
+
+
+# ---------------------------------------------------------------------------------------------- defect (b)
+
+
+def test_defect_b_descent_never_jumps_to_touchdown():
+    """All counters satisfied and permission given at 4 m: DESCENT goes to FINAL, never TOUCHDOWN, and FINAL
+    still needs the 2 m hold (the thesis jumped 2 -> 4, Fig 6.16)."""
+    p = FsmParams(permission_policy="thesis")
+    r = Run(p)  # calm deck: the thesis policy permits all the time
+    r.to_hover()
+    r.send("land")
+    r.until(lambda r: r.fsm.permission and r.w.height() < 5.0, 40, "permission during DESCENT")
+    assert r.state() == State.DESCENT
+    r.until(lambda r: r.state() != State.DESCENT, 10, "leaving DESCENT")
+    assert r.state() == State.FINAL
+    entered = r.w.t
+    r.until(in_state(State.TOUCHDOWN), 60, "TOUCHDOWN")
+    # the thesis policy was reset on entry (3 s) and the 4 m -> 2 m descent and the hold took longer
+    assert r.w.t - entered >= 2.0 / p.final_descent_rate_mps + p.final_hold_s - 0.5
+    assert "DESCENT" not in [tr.from_state.value for tr in r.fsm.transitions if tr.to_state == State.TOUCHDOWN]
+
+
+def test_policy_is_reset_on_final_entry():
+    p = FsmParams(permission_policy="thesis", final_hold_s=0.0, small_cylinder_bottom_m=3.9,
+                  hold_tolerance_m=0.5)
+    r = Run(p)
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.FINAL), 40, "FINAL")
+    assert not r.fsm.permission  # the policy starts over in FINAL
+    entered = r.w.t
+    r.until(in_state(State.TOUCHDOWN), 10, "TOUCHDOWN")
+    assert r.w.t - entered >= (p.thesis_samples - 1) * p.thesis_sample_period_s - DT
+
+
+# ---------------------------------------------------------------------------------------------- safety
+
+
+@pytest.mark.parametrize("fault", ["deck_stale", "vehicle_stale", "float_fix"])
+@pytest.mark.parametrize("during", [State.DESCENT, State.FINAL])
+def test_unhealthy_data_never_below_small_cylinder_top(fault, during):
+    r = Run()
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(during), 60, during.value)
+    if during == State.FINAL:
+        r.run(3.0)  # well below 4 m
+    if fault == "deck_stale":
+        r.w.deck_ok = False
+    elif fault == "vehicle_stale":
+        r.w.vehicle_ok = False
+    else:
+        r.w.fix = "float"
+    r.tick()
+    assert r.state() == State.FAILSAFE and not r.out.state.data_ok and not r.fsm.land_requested
+    r.run(20.0)
+    msgs = [m for m in r.msgs if m.state == "FAILSAFE"]
+    assert all(m.height_ref_m >= r.p.small_cylinder_top_m - 1e-9 for m in msgs)
+    assert all(m.descent_rate_mps <= 0 and m.engaged and not m.touchdown for m in msgs)
+    assert r.state() == State.FAILSAFE
+    assert r.w.height() >= r.p.small_cylinder_top_m - 0.2
+    # land is refused in FAILSAFE
+    r.send("land")
+    r.tick()
+    assert not r.results[-1].accepted and "FAILSAFE" in r.results[-1].reason
+
+
+def test_failsafe_recovers_into_hover_only_after_healthy_time_and_needs_new_land():
+    r = Run()
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.DESCENT), 10, "DESCENT")
+    r.w.deck_ok = False
+    r.run(1.0)
+    assert r.state() == State.FAILSAFE
+    r.w.deck_ok = True
+    r.run(r.p.failsafe_recover_s - 0.5)
+    assert r.state() == State.FAILSAFE
+    r.w.deck_ok = False  # flaps: the healthy timer restarts
+    r.tick()
+    r.w.deck_ok = True
+    r.run(r.p.failsafe_recover_s - 0.5)
+    assert r.state() == State.FAILSAFE
+    r.until(in_state(State.HOVER), 1.0, "HOVER")
+    r.run(3.0)
+    assert r.state() == State.HOVER and not r.fsm.land_requested
+    r.send("land")
+    r.until(in_state(State.DESCENT), 1, "DESCENT on a new land command")
+
+
+def test_autopilot_not_guided_is_failsafe():
+    r = Run()
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.DESCENT), 10, "DESCENT")
+    r.w.mode = "LOITER"
+    r.tick()
+    assert r.state() == State.FAILSAFE and "LOITER" in r.fsm.reason
+    r.w.mode = "GUIDED"
+    r.until(in_state(State.HOVER), r.p.failsafe_recover_s + 1, "HOVER")
+
+
+def test_touchdown_data_loss_aborts_and_climbs():
+    p = FsmParams(touchdown_descent_mps=0.2, final_hold_s=0.5, permission_policy="thesis")
+    r = Run(p)
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.TOUCHDOWN), 90, "TOUCHDOWN")
+    r.run(1.0)
+    h0 = r.w.height()
+    r.w.deck_ok = False
+    r.tick()
+    assert r.state() == State.ABORT and "data lost" in r.fsm.reason
+    assert r.out.state.height_ref_m >= p.small_cylinder_top_m and not r.out.state.touchdown
+    r.run(6.0)
+    assert r.w.height() > h0 + 1.5
+    assert all(m.height_ref_m >= p.small_cylinder_top_m - 1e-9 for m in r.msgs[-100:])
+
+
+def test_disarmed_in_flight_goes_idle():
+    r = Run()
+    r.to_hover()
+    r.w.armed = False
+    r.tick()
+    assert r.state() == State.IDLE and not r.out.state.engaged
+
+
+# ---------------------------------------------------------------------------------------------- commands
+
+
+def test_every_command_gets_a_result_and_bad_ones_are_refused():
+    r = Run()
+    for name in ("land", "abort", "hold"):
+        r.send(name)
+    r.tick()
+    res = {x.command: x for x in r.results}
+    assert not res["land"].accepted and "ground" in res["land"].reason
+    assert not res["abort"].accepted and res["hold"].accepted
+    r.to_hover()
+    r.send("disarm")
+    r.send("takeoff")
+    r.tick()
+    res = {x.command: x for x in r.results[-2:]}
+    assert not res["disarm"].accepted and "airborne" in res["disarm"].reason
+    assert not res["takeoff"].accepted
+    assert all(x.service == "fsm" for x in r.results)
+    assert len(r.results) == 6  # takeoff answered once (accepted) + the five above
+
+
+def test_disarm_on_the_ground_is_answered_with_the_autopilot_result():
+    r = Run()
+    r.w.armed = True
+    r.send("disarm")
+    r.run(0.2)
+    d = [x for x in r.results if x.command == "disarm"]
+    assert len(d) == 1 and d[0].accepted and not r.w.armed
+    r.w.armed, r.w.refuse = True, {"disarm"}
+    r.send("disarm")
+    r.run(0.2)
+    d = [x for x in r.results if x.command == "disarm"]
+    assert len(d) == 2 and not d[1].accepted and "autopilot" in d[1].reason
+
+
+def test_live_param_change_and_policy_switch():
+    r = Run()
+    r.to_hover()
+    from deckland.shared.params import update
+
+    r.fsm.set_params(update(r.p, {"hover_height_m": 10.0, "permission_policy": "thesis"}))
+    r.run(8.0)
+    assert r.out.state.height_ref_m == pytest.approx(10.0) and r.out.state.permission_policy == "thesis"
+
+
+def test_state_message_fields_are_filled():
+    r = Run()
+    r.to_hover()
+    m = r.out.state
+    assert m.state == "HOVER" and m.engaged and m.use_filtered_deck and m.data_ok
+    assert m.height_above_deck_m == pytest.approx(r.w.height(), abs=0.2)
+    assert m.in_large_cylinder and not m.in_small_cylinder and m.time_in_state_s > 0
+    assert m.permission_policy == "predictive" and m.reason
+
+
+def test_bad_params_are_refused_with_a_message():
+    from deckland.shared.params import ParamError, update
+
+    with pytest.raises(ParamError):
+        update(FsmParams(), {"small_cylinder_top_m": 20.0})
+    with pytest.raises(ParamError):
+        update(FsmParams(), {"max_retries": -1})
+    with pytest.raises(ValueError):
+        FsmParams(small_cylinder_bottom_m=5.0)
