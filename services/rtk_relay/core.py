@@ -95,6 +95,7 @@ class RelayCore:
         self.header = HeaderInfo()
         self.counters = RelayCounters()
         self._buf = b""
+        self._discarding = False
         self._nmea = NmeaAssembler()
         self._conv = NedConverter(cfg.rover, cfg.origin)
         self._origin_from_header = False
@@ -115,6 +116,7 @@ class RelayCore:
     def reset_stream(self) -> None:
         """A new connection: drop the partial line and the half-assembled NMEA epoch of the old one."""
         self._buf = b""
+        self._discarding = False
         self._nmea.reset()
 
     def take_rejects(self) -> list[Reject]:
@@ -128,10 +130,17 @@ class RelayCore:
         self.counters.bytes += len(data)
         buf = self._buf + data if self._buf else data
         parts = _LINE_SPLIT.split(buf)
+        if self._discarding:  # the rest of an over-long line
+            if len(parts) == 1:
+                self._buf = b""
+                return []
+            parts[0] = b""
+            self._discarding = False
         self._buf = parts.pop()  # after the last terminator: partial (b"" if buf ended with one)
         if len(self._buf) > self.cfg.max_line_bytes:
             self._reject("line_too_long", f"{len(self._buf)} bytes without a line end", self._buf[:60])
             self._buf = b""
+            self._discarding = True
         out: list[RtkSolution] = []
         for raw in parts:
             if raw:
