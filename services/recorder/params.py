@@ -18,5 +18,8 @@ class RecorderParams(Params, kw_only=True):
                           "Close a chunk early when it holds this many bytes") = 256 * 1024
     queue_max_messages: Int("messages", 100, 10_000_000,
                             "Messages buffered between zenoh and the writer thread; beyond: dropped, counted") = 100_000
+    backlog_max_messages: Int("messages", 0, 10_000_000,
+                              "Messages kept in memory while no file can be written, written into the next "
+                              "file; beyond: lost, counted") = 20_000
     retry_period_s: Float("s", 0.1, 600.0, "After a write error, try a new file this often") = 2.0
     validate: Bool("Check each payload against its topic's schema; invalid ones go to invalid/<key>") = True

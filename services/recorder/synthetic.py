@@ -162,3 +162,17 @@ def publish(session, events: list[tuple[float, str, bytes]], speed: float = 1.0,
         pub.put(payload)  # type: ignore[attr-defined]
     for pub in pubs.values():
         pub.undeclare()  # type: ignore[attr-defined]
+
+
+def write_log(events: list[tuple[float, str, bytes]], output_dir, vehicle: str = "hexa1", params=None,
+              latency_s: float = 0.0002):
+    """Record ``events`` as the recorder would (receive time = publish time + latency_s); returns the writer."""
+    from .params import RecorderParams
+    from .writer import LogWriter
+
+    w = LogWriter(output_dir, vehicle, "ground", params or RecorderParams())
+    for t, key, payload in events:
+        w.write(key, payload, t + latency_s)
+        w.tick(t + latency_s)
+    w.close(events[-1][0] + 1.0)
+    return w

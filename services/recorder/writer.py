@@ -6,6 +6,8 @@ Time comes from the caller (``now``, UNIX seconds); the writer reads no clock. O
 
 from __future__ import annotations
 
+import collections
+import io
 import logging
 import os
 import socket
@@ -76,6 +78,10 @@ class LogWriter:
         self._size_flushed = 0
         self._unflushed_bytes = 0
         self._unflushed_msgs = 0
+        self._file_msgs = 0
+        #: messages received while no file could be written, written first into the next file
+        self._backlog: collections.deque[tuple[str, bytes, float]] = collections.deque(
+            maxlen=params.backlog_max_messages)
 
     # ------------------------------------------------------------------ public
     @property
@@ -97,8 +103,13 @@ class LogWriter:
         if entry is None:
             self.stats["skipped_not_json"] += 1
             return
+        if self._mcap is not None and self._policy().rotate_due(self._size_flushed + self._unflushed_bytes,
+                                                                self._opened_s, recv_s):
+            self._rotate(recv_s)
         if self._mcap is None and not self._try_open(recv_s):
-            self.stats["lost_write_error"] += 1
+            if len(self._backlog) == self._backlog.maxlen:
+                self.stats["lost_write_error"] += 1
+            self._backlog.append((key, payload, recv_s))
             return
         try:
             assert self._mcap is not None
@@ -124,9 +135,8 @@ class LogWriter:
         elif entry.kind == "invalid":
             self.stats["invalid"] += 1
         self._unflushed_msgs += 1
+        self._file_msgs += 1
         self._unflushed_bytes += len(payload) + len(entry.topic) // 8 + _MSG_OVERHEAD_B
-        if self._policy().rotate_due(self._size_flushed + self._unflushed_bytes, self._opened_s, recv_s):
-            self._rotate(recv_s)
 
     def tick(self, now: float) -> None:
         """Periodic work: flush + fsync on cadence, rotation by duration, retry after an error."""
@@ -154,6 +164,7 @@ class LogWriter:
                 self._last_fsync_s = now
                 self.stats["fsyncs"] += 1
             if os.fstat(self._fh.fileno()).st_nlink == 0:
+                self._unflushed_msgs = self._file_msgs  # the whole file is gone
                 raise OSError(f"log file {self._path} was deleted while recording")
             self._size_flushed = self._fh.tell()
             self._unflushed_bytes = 0
@@ -194,6 +205,8 @@ class LogWriter:
             os.makedirs(self.output_dir, exist_ok=True)
             path = self._next_path(now)
             fh = self._opener(path)
+            if isinstance(fh, io.RawIOBase):
+                fh = io.BufferedWriter(fh)  # what the mcap Writer would do; we must flush the same object
             w = Writer(fh, chunk_size=self.params.chunk_size_bytes, compression=CompressionType.NONE,
                        index_types=IndexType.ALL)
             w.start(profile="", library="deckland-recorder")
@@ -211,7 +224,7 @@ class LogWriter:
         self._channels, self._schemas, self._sequence = {}, {}, {}
         self._opened_s = self._last_flush_s = self._last_fsync_s = now
         self._size_flushed = fh.tell()
-        self._unflushed_bytes = self._unflushed_msgs = 0
+        self._unflushed_bytes = self._unflushed_msgs = self._file_msgs = 0
         self.files.append(path)
         self.stats["files_opened"] += 1
         log.info("recording to %s", path)
@@ -220,6 +233,8 @@ class LogWriter:
             self.error = None
             if self._on_status:
                 self._on_status("ok", "")
+        while self._backlog and self._mcap is not None:
+            self.write(*self._backlog.popleft())
         return True
 
     def _finish(self, now: float) -> None:
