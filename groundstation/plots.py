@@ -1,0 +1,49 @@
+"""Live uPlot charts over the last minutes: horizontal error, height above deck and deck heave, velocity
+commands, FSM state. Fed from :class:`.state.History` by the UI thread."""
+
+from __future__ import annotations
+
+import numpy as np
+import viser
+import viser.uplot as uplot
+
+from .state import FSM_STATES, History
+
+
+def _series(label: str, colour: str) -> uplot.Series:
+    return uplot.Series(label=label, stroke=colour, width=1.5)
+
+
+_EMPTY = (np.zeros(2), np.full(2, np.nan))
+
+
+class PlotsPanel:
+    def __init__(self, gui: viser.GuiApi) -> None:
+        t = uplot.Series(label="t [s]")
+        scales = {"x": uplot.Scale(time=False, auto=True)}
+        common: dict = dict(aspect=1.9, scales=scales)
+        self.err: viser.GuiUplotHandle = gui.add_uplot(
+            (*_EMPTY,), (t, _series("horizontal error [m]", "#c62828")), title="Horizontal error to deck centre [m]",
+            **common)
+        self.height: viser.GuiUplotHandle = gui.add_uplot(
+            (_EMPTY[0], _EMPTY[1], _EMPTY[1]),
+            (t, _series("height above deck [m]", "#1e5ac8"), _series("deck heave [m]", "#f0a01e")),
+            title="Height above deck, deck heave [m]", **common)
+        self.vel: viser.GuiUplotHandle = gui.add_uplot(
+            (_EMPTY[0], _EMPTY[1], _EMPTY[1], _EMPTY[1]),
+            (t, _series("vn [m/s]", "#c62828"), _series("ve [m/s]", "#1b7f3b"), _series("vd [m/s]", "#1e5ac8")),
+            title="Velocity command, NED [m/s]", **common)
+        self.fsm: viser.GuiUplotHandle = gui.add_uplot(
+            (*_EMPTY,), (t, uplot.Series(label="state", stroke="#6a1b9a", width=2)),
+            title="FSM state: " + " ".join(f"{i}={s}" for i, s in enumerate(FSM_STATES)),
+            **{**common, "scales": {**scales, "y": uplot.Scale(auto=False, range=(-0.5, len(FSM_STATES) - 0.5))}})
+
+    def update(self, history: History, now: float, window_s: float) -> None:
+        cols = history.columns(since_t=now - window_s)
+        t = cols["t"] - now
+        if len(t) < 2:
+            return
+        self.err.data = (t, cols["horizontal_error_m"])
+        self.height.data = (t, cols["height_above_deck_m"], cols["heave_up_m"])
+        self.vel.data = (t, cols["vn_cmd_mps"], cols["ve_cmd_mps"], cols["vd_cmd_mps"])
+        self.fsm.data = (t, cols["fsm_state"])
