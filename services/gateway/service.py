@@ -101,6 +101,8 @@ class Gateway:
         self.events.put(LinkEvent(up, generation, detail))
 
     def _on_message(self, msg: Any, recv_s: float) -> None:
+        if self.svc.stopping:  # the zenoh session is closing
+            return
         t = msg.get_type()
         if t in ("ATTITUDE", "LOCAL_POSITION_NED"):
             if self.target is None or source(msg) != self.target:
@@ -113,7 +115,12 @@ class Gateway:
             if odom is None:
                 self.svc.counters["odometry_skipped"] += 1
                 return
-            self.odom_pub.put(odom)
+            try:
+                self.odom_pub.put(odom)
+            except Exception:
+                if self.svc.stopping:  # raced with the session closing
+                    return
+                raise
             self.svc.counters["odometry_published"] += 1
             return
         ev = decode_event(msg)
