@@ -179,7 +179,7 @@ class GnssReceiver:
         """The first epoch time (UNIX) strictly after ``unix_s``, aligned to the period in GPST."""
         week, tow = unix_to_gpst(unix_s)
         p = self.period_s()
-        k = math.floor(tow / p + 1e-9) + 1
+        k = math.floor(tow / p + 1e-3) + 1  # tolerance: UNIX floats near 1.7e9 s carry ~0.2 us of rounding
         return unix_s + (k * p - tow)
 
     # ------------------------------------------------------------------ fix state
