@@ -12,8 +12,6 @@ import time
 import numpy as np
 import pytest
 from conftest import SHARED_REF
-from test_sim_mavlink import FakeWorld
-
 from deckland.services.sim.gnss import GnssConfig, GnssReceiver, config_from_params
 from deckland.services.sim.params import SimParams
 from deckland.services.sim.rtklib_format import LlhSolution, format_llh, parse_llh
@@ -21,6 +19,7 @@ from deckland.services.sim.service import SimLoop
 from deckland.shared.geodesy import NedFrame
 from deckland.shared.params import update
 from deckland.shared.timebase import gpst_to_unix
+from test_sim_mavlink import FakeWorld
 
 RTKRCV_DIR = SHARED_REF / "rtklib" / "solutions" / "rtkrcv_tcp"
 RTKRCV_LLH = RTKRCV_DIR / "rtkrcv_outstr1_llh_vel_tcpsvr52001.txt"

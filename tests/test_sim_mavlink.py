@@ -13,14 +13,11 @@ import threading
 import time
 
 import pytest
-from pymavlink import mavutil
-
-from deckland.services.sim import mavlink_server as ms
 from deckland.services.sim.params import SimParams
 from deckland.services.sim.service import SimLoop
 from deckland.services.sim.world import Snapshot
 from deckland.shared.geodesy import NedFrame
-
+from pymavlink import mavutil
 
 GUIDED, STABILIZE, LOITER, LAND, BRAKE = 4, 0, 5, 9, 17
 
