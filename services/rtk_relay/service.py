@@ -219,6 +219,9 @@ def run(ctx: ServiceContext) -> int:
                                        source_finished=state["finished"])
         svc.set_status(status, detail)  # type: ignore[arg-type]
 
+    for k in ("lines_ok", "lines_rejected", "epochs", "reconnects", "connected", "connect_failures"):
+        svc.counters[k] = 0
+    svc.set_status("degraded", "source not connected yet")
     source.start()
     try:
         return svc.run(tick, rate_hz=TICK_HZ)
