@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from deckland.services.recorder.core import INVALID_PREFIX, classify, log_file_name
 from deckland.services.recorder.logcli import recover
 from deckland.services.recorder.params import RecorderParams
@@ -26,7 +25,6 @@ from deckland.services.recorder.reader import read_log
 from deckland.services.recorder.synthetic import (
     BINARY_KEY,
     SCHEMALESS_KEY,
-    Landing,
     synthetic_landing,
     write_log,
 )
@@ -36,9 +34,8 @@ from deckland.shared.codec import encode
 from deckland.shared.messages import FsmState, Health, OperatorCommand, schema_for_key
 
 mcap_reader = pytest.importorskip("mcap.reader")
-from mcap.stream_reader import StreamReader  # noqa: E402
-
 from conftest import wait_for  # noqa: E402
+from mcap.stream_reader import StreamReader  # noqa: E402
 
 # ------------------------------------------------------------------------------------------ JSON Schema checks
 
@@ -184,7 +181,7 @@ def test_log_reads_completely_with_seeking_and_nonseeking_readers(tmp_path):
             assert sch.encoding == "jsonschema" and sch.name == f"deckland.{cls.__name__}"
             assert json.loads(sch.data)["type"] == "object"
         n = 0
-        for sch, ch, msg in r.iter_messages():
+        for sch, _ch, msg in r.iter_messages():
             obj = json.loads(msg.data)
             assert msg.log_time == int((obj["stamp_s"] + 0.0002) * 1e9) or abs(
                 msg.log_time - (obj["stamp_s"] + 0.0002) * 1e9) < 2000

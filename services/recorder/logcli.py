@@ -17,7 +17,8 @@ def _utc(t_s: float) -> str:
     return time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime(t_s)) + f".{int((t_s % 1) * 1000):03d} UTC"
 
 
-def info(path: Path, out=sys.stdout) -> int:
+def info(path: Path, out=None) -> int:
+    out = out or sys.stdout
     log = read_log(path, sort=False)
     w = log.walk
     size = path.stat().st_size
