@@ -19,7 +19,7 @@ FIX_CHOICES = ("fix", "float", "dgps", "single")
 
 class FsmParams(Params, kw_only=True):
     # ---------------------------------------------------------------- publishing
-    publish_rate_hz: Float("Hz", 10.0, 100.0, "Rate of FsmState messages (the core steps at the loop rate)") = 20.0
+    publish_rate_hz: Float("Hz", 10.0, 50.0, "Rate of FsmState messages (the core steps at the loop rate)") = 20.0
 
     # ---------------------------------------------------------------- geometry (cylinders tied to the deck)
     deck_radius_m: Float("m", 0.3, 20.0, "Radius of the landing deck; leaving it in TOUCHDOWN before contact aborts") = 1.5
