@@ -9,8 +9,9 @@ Control laws (thesis sec 4.2 with its fixes):
 
 - altitude: ``vd = ff + Kp e + I + Kd (ref_rate - vd_vehicle)``, ``e = down_ref - down_vehicle`` with
   ``down_ref = deck down (filtered when use_filtered_deck) - height_ref``; ``ff = ref_rate`` = the FSM's descent rate
-  (+ the deck's heave rate when tracking the raw deck); back-calculation anti-windup
-  ``dI/dt = Ki e + (vd_sat - vd) / Tt`` against every limit that applies (incl. the safety "no descent" ones).
+  (+ the deck's heave rate when tracking the raw deck, taken ``heave_lead_s`` ahead from the deck forecast);
+  anti-windup by conditional integration + back-calculation ``dI/dt += (vd_sat - vd) / Tt`` (toward zero only)
+  against every limit that applies (incl. the safety "no descent" ones); integral only within ``integral_zone``.
 - horizontal (north, east): ``v = v_deck + Kp e + I + Kd (v_deck - v_vehicle)``, ``e = deck - vehicle``, the integral
   accumulates (``I += Ki e dt``) and is clamped; the vector is saturated to ``max_horizontal_mps``.
 - touchdown: ``vd = deck vd + descent_rate`` (relative descent), horizontal tracking continues.
@@ -48,7 +49,12 @@ def _wrap_pi(a: float) -> float:
 
 
 class AltitudePid:
-    """PID with feedforward, output limits and back-calculation anti-windup (integral term in m/s)."""
+    """PID with feedforward, output limits and anti-windup (integral term in m/s).
+
+    Anti-windup (``antiwindup`` on): conditional integration (no accumulation while the output is saturated and the
+    error pushes further into the limit) plus back-calculation, ``dI/dt += (u_sat - u) / Tt``, which bleeds the
+    integral toward the value that de-saturates the output but never past zero (a saturating P term is not the
+    integrator's to cancel). Off: plain accumulation, clamped (the thesis's field configuration)."""
 
     def __init__(self) -> None:
         self.integral = 0.0
@@ -59,13 +65,24 @@ class AltitudePid:
     def step(self, p: ControllerParams, err: float, err_rate: float, ff: float, dt: float,
              lo: float, hi: float, integrate: bool = True) -> tuple[float, float]:
         """Returns (saturated output, unsaturated output)."""
+        if p.ki_alt <= 0.0:
+            self.integral = 0.0
         u = ff + p.kp_alt * err + self.integral + p.kd_alt * err_rate
         u_sat = min(max(u, lo), hi)
         if integrate and p.ki_alt > 0.0:
-            self.integral += dt * (p.ki_alt * err + (u_sat - u) / p.antiwindup_tt_s)
-            self.integral = min(max(self.integral, -p.max_integral_alt_mps), p.max_integral_alt_mps)
-        elif p.ki_alt <= 0.0:
-            self.integral = 0.0
+            e_int = err if abs(err) <= p.integral_zone_alt_m else 0.0  # integrate near the reference only
+            i_new = self.integral
+            if p.antiwindup:
+                pushing = (u > hi and e_int > 0.0) or (u < lo and e_int < 0.0)
+                if not pushing:
+                    i_new += dt * p.ki_alt * e_int
+                if u_sat != u:
+                    back = min(dt / p.antiwindup_tt_s, 1.0) * (u_sat - u)
+                    if back * i_new < 0.0:  # only ever toward zero
+                        i_new = max(i_new + back, 0.0) if i_new > 0.0 else min(i_new + back, 0.0)
+            else:
+                i_new += dt * p.ki_alt * e_int
+            self.integral = min(max(i_new, -p.max_integral_alt_mps), p.max_integral_alt_mps)
         return u_sat, u
 
 
@@ -81,7 +98,8 @@ class HorizontalPid:
     def step(self, p: ControllerParams, err: np.ndarray, err_rate: np.ndarray, ff: np.ndarray, dt: float,
              integrate: bool = True) -> np.ndarray:
         if integrate:
-            self.integral = np.clip(self.integral + p.ki_horizontal * err * dt,
+            e_int = np.where(np.abs(err) <= p.integral_zone_horizontal_m, err, 0.0)  # near the target only
+            self.integral = np.clip(self.integral + p.ki_horizontal * e_int * dt,
                                     -p.max_integral_horizontal_mps, p.max_integral_horizontal_mps)
         if p.ki_horizontal <= 0.0:
             self.integral = np.zeros(2)
@@ -286,7 +304,11 @@ class Controller:
         # ---------------- horizontal law
         err_ne = t_ne - veh.pos[:2]
         ff_ne = v_t if p.deck_velocity_feedforward else np.zeros(2)
-        v_ne = saturate_horizontal(self.hor.step(p, err_ne, v_t - veh.vel[:2], ff_ne, dt), p.max_horizontal_mps)
+        v_ne = self.hor.step(p, err_ne, v_t - veh.vel[:2], ff_ne, dt)
+        if p.max_accel_horizontal_mps2 > 0.0:  # approach no faster than the vehicle can stop
+            lim = math.sqrt(2.0 * p.max_accel_horizontal_mps2 * float(np.hypot(err_ne[0], err_ne[1])))
+            v_ne = ff_ne + saturate_horizontal(v_ne - ff_ne, max(lim, p.min_shaping_speed_mps))
+        v_ne = saturate_horizontal(v_ne, p.max_horizontal_mps)
 
         # ---------------- vertical law
         if touchdown:
@@ -296,6 +318,11 @@ class Controller:
             self.mode = "touchdown"
         else:
             err_z = z_ref - float(veh.pos[2])
+            if p.max_accel_alt_mps2 > 0.0:  # approach no faster than the vehicle can stop
+                lim = max(math.sqrt(2.0 * p.max_accel_alt_mps2 * abs(err_z)), p.min_shaping_speed_mps)
+                lo, hi = max(vd_lo, ff_z - lim), min(vd_hi, ff_z + lim)
+                if lo <= hi:
+                    vd_lo, vd_hi = lo, hi
             vd, _ = self.alt.step(p, err_z, ff_z - float(veh.vel[2]), ff_z, dt, vd_lo, vd_hi)
             self.mode = "track" if not flags else "hold: " + ", ".join(flags)
 

@@ -5,19 +5,25 @@ Default gains
 Tuned for a vehicle that behaves like ArduCopter in GUIDED velocity control: velocity loop ~ first order with time
 constant 0.47 s plus 0.39 s transport delay, acceleration limited to 2.5 m/s^2 horizontally and 1 m/s^2 vertically
 (tests/test_controller.py flies the defaults on that plant). With ~0.9 s of lag in the loop the position loop must stay
-slow (crossover ~0.6 rad/s) and well damped; the velocity-error gain supplies the damping and the integrals only
-remove slow biases (the autopilot's own velocity loop already rejects wind):
+slow (crossover ~0.6 rad/s) and well damped; the velocity-error gain supplies the damping. The integrals only remove
+slow biases (the autopilot's own velocity loop already rejects wind), so they accumulate only within
+``integral_zone_*_m`` of the reference (no wind-up during large moves) and are clamped:
 
-- horizontal: Kp 0.8 1/s, Ki 0.01 1/s^2, Kd 0.8 (velocity-error gain) + the deck's velocity as feedforward;
-- altitude:  Kp 0.6 1/s, Ki 0.01 1/s^2, Kd 0.4 (relative vertical velocity), back-calculation anti-windup (Tt 1 s),
+- horizontal: Kp 0.8 1/s, Ki 0.02 1/s^2, Kd 0.8 (velocity-error gain) + the deck's velocity as feedforward;
+- altitude:  Kp 0.6 1/s, Ki 0.02 1/s^2, Kd 0.4 (relative vertical velocity), anti-windup (conditional
+  integration + back-calculation, Tt 1 s),
   and the deck's heave rate 0.6 s ahead (from the estimator's forecast) as feedforward, which makes up for the
   autopilot's lag (raw-deck heave tracking error, 0.8 m heave at 8 s: 0.32 m rms without the lead, 0.01 m with it).
 
-Measured on that plant (5 m horizontal step / 3 m climb): defaults 3 % / 4 % overshoot, settled (5 %) in ~5 s; the
-thesis's simulation gains (z 1.3/0.3/0.7, x 0.87/0.06/0.79) 12 % / 41 % overshoot, 21 s to settle horizontally, and
-the altitude overshoot grows to 0.9 m per 1 m step with 0.8 s delay (the 2019 simulator had no lag: that is why they
-were marginal in the field); the field gains (x,y 0.2/0.01/0.2, z 0.4/0.01/0) 17 % overshoot and 40 s to settle.
-Any set can be loaded live (ParamUpdate on ``deckland/<v>/params/controller/set``).
+Measured on that plant (5 m horizontal step / 3 m climb): defaults 0.7 % / 1.4 % overshoot, settled (5 %) in ~6 s;
+a 30 m climb at the 4 m/s limit overshoots 0.04 m (approach shaped by ``max_accel_alt_mps2``); tracking a 5 m/s ship
+through a 3 deg/s turn: 0.17 m rms, 0.27 m max. The thesis's simulation gains: horizontal (0.87/0.06/0.79) behave
+like the defaults here once the integral is zoned; its altitude gains (1.3/0.3/0.7) overshoot 0.16 m on a 1 m step,
+growing to 0.54 m with 0.8 s delay + 0.9 s lag (the 2019 simulator had no such lag: that is why they were marginal
+in the field), and on a 30 m climb 0.6 m with the anti-windup, 3.3 m without. The field gains (x,y 0.2/0.01/0.2,
+z 0.4/0.01/0) are stable but slow (15 s to settle horizontally, 0.7 m rms in the turn).
+Any set can be loaded live (ParamUpdate on
+``deckland/<v>/params/controller/set``).
 """
 
 from __future__ import annotations
@@ -29,15 +35,20 @@ class ControllerParams(Params, kw_only=True):
     rate_hz: Float("Hz", 20.0, 100.0, "VelocityCommand publish rate (read at start)") = 25.0
     # altitude PID (error = reference down - vehicle down, output = vd)
     kp_alt: Float("1/s", 0.0, 10.0, "Altitude PID proportional gain") = 0.6
-    ki_alt: Float("1/s^2", 0.0, 5.0, "Altitude PID integral gain") = 0.01
+    ki_alt: Float("1/s^2", 0.0, 5.0, "Altitude PID integral gain") = 0.02
     kd_alt: Float("1", 0.0, 5.0, "Altitude PID derivative gain (on the reference-minus-vehicle vertical velocity)") = 0.4
+    antiwindup: Bool("Altitude anti-windup (conditional integration + back-calculation); off: clamp only") = True
     antiwindup_tt_s: Float("s", 0.01, 100.0, "Back-calculation tracking time of the altitude integrator") = 1.0
     max_integral_alt_mps: Float("m/s", 0.0, 5.0, "Clamp of the altitude integral term") = 1.0
+    integral_zone_alt_m: Float("m", 0.0, 1000.0, "The altitude integral accumulates only while |error| is below this "
+                               "(removes slow biases without winding up in large transients)") = 1.0
     # horizontal PI + P on velocity error + target velocity feedforward (same gains on north and east)
     kp_horizontal: Float("1/s", 0.0, 10.0, "Horizontal proportional gain on position error") = 0.8
-    ki_horizontal: Float("1/s^2", 0.0, 5.0, "Horizontal integral gain on position error") = 0.01
+    ki_horizontal: Float("1/s^2", 0.0, 5.0, "Horizontal integral gain on position error") = 0.02
     kd_horizontal: Float("1", 0.0, 5.0, "Horizontal gain on velocity error (deck minus vehicle)") = 0.8
     max_integral_horizontal_mps: Float("m/s", 0.0, 10.0, "Clamp of each horizontal integral term") = 2.0
+    integral_zone_horizontal_m: Float("m", 0.0, 1000.0, "Each horizontal integral accumulates only while that axis's "
+                                      "|error| is below this") = 1.0
     deck_velocity_feedforward: Bool("Feed the deck's horizontal velocity forward") = True
     deck_vd_feedforward: Bool("Feed the deck's heave rate forward when tracking the raw (unfiltered) deck") = True
     heave_lead_s: Float("s", 0.0, 3.0, "Feed forward the deck's heave rate this far ahead (from DeckState's "
@@ -46,6 +57,11 @@ class ControllerParams(Params, kw_only=True):
     max_ascent_mps: Float("m/s", 0.1, 10.0, "Largest climb rate commanded") = 4.0
     max_descent_mps: Float("m/s", 0.1, 10.0, "Largest descent rate commanded") = 2.5
     max_horizontal_mps: Float("m/s", 0.1, 30.0, "Largest horizontal speed commanded (vector norm)") = 10.0
+    max_accel_alt_mps2: Float("m/s^2", 0.0, 20.0, "Vertical deceleration the approach is shaped for: the speed "
+                              "toward the reference is limited to sqrt(2 a |error|) (0: off)") = 0.6
+    max_accel_horizontal_mps2: Float("m/s^2", 0.0, 20.0, "Horizontal deceleration the approach is shaped for "
+                                     "(speed relative to the deck <= sqrt(2 a |error|); 0: off)") = 1.5
+    min_shaping_speed_mps: Float("m/s", 0.0, 5.0, "The approach-shaping limit never goes below this") = 0.3
     # heading
     yaw_mode: Choice("Heading to hold: fixed (yaw_fixed_deg), ship (deck heading), hold (heading at engagement)",
                      "fixed", "ship", "hold") = "fixed"
