@@ -56,6 +56,7 @@ class ServiceTuning:
         self._pending: dict[str, Value] = {}
         self._inflight: str | None = None
         self._sent: dict[str, Value] = {}
+        self._last_result_s = 0.0
         self._inflight_s = 0.0
         self.defs = {d.name: d for d in state.definitions}
         self.reported: dict[str, Value] = dict(state.values)
@@ -122,11 +123,12 @@ class ServiceTuning:
                 self._set(h, name, state.values[name])
         if state.revision != self.revision:
             self.revision = state.revision
-            if self._inflight is None:
+            if self._inflight is None and time.time() - self._last_result_s > 2.0:
                 self.status.content = self._status_html(f"revision {state.revision} (changed elsewhere)", "none")
 
     def show_result(self, res: ParamUpdateResult) -> None:
         self._inflight = None
+        self._last_result_s = time.time()
         if res.values:
             self.reported.update(res.values)
         for name in res.errors:
