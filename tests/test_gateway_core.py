@@ -374,3 +374,22 @@ def test_status_rate_and_content():
     st = [o.status for o in outs if o.status is not None]
     assert 9 <= len(st) <= 11
     assert st[-1].connected and st[-1].mode == "LOITER" and not st[-1].armed and st[-1].heartbeat_age_s < 0.25
+
+
+def test_live_stream_rate_change_requests_intervals_again():
+    h = Harness()
+    h.connect()
+    assert not commands_sent(h.run(0.5, heartbeat=hb()), 511)
+    h.core.set_params(update(h.core.p, {"local_position_rate_hz": 25.0}))
+    sent = commands_sent(h.run(0.1, heartbeat=hb()), 511)
+    assert sent and sent[0].params[:2] == (32.0, pytest.approx(40000.0))
+
+
+def test_shutdown_sends_a_hold_only_when_forwarding():
+    h = Harness()
+    h.connect()
+    assert h.core.shutdown_outputs() == []
+    h.command_velocity(vel(3.0))
+    h.step()
+    (sp,) = h.core.shutdown_outputs()
+    assert sp.hold and (sp.vn_mps, sp.ve_mps, sp.vd_mps) == (0.0, 0.0, 0.0) and sp.yaw_rad == pytest.approx(0.3)

@@ -380,3 +380,161 @@ def test_bad_endpoint_exits_2(procs, zenoh_router):
     out, _ = p.communicate(timeout=20)
     assert p.returncode == 2 and b"invalid autopilot endpoint" in out
 
+
+
+# ---------------------------------------------------------------------------------------------- the link alone
+# MavlinkLink in-process over UDP (in/out), a serial pty and TCP with a late peer: no zenoh needed.
+
+from deckland.services.gateway.link import MavlinkLink, parse_endpoint  # noqa: E402
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _autopilot_heartbeat(mav) -> bytes:
+    return mavlink2.MAVLink_heartbeat_message(13, 3, 89, 0, 3, 3).pack(mav)
+
+
+def _companion_heartbeat():
+    return mavlink2.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3)
+
+
+class _Sink:
+    def __init__(self) -> None:
+        self.msgs: list = []
+        self.links: list[tuple[bool, int]] = []
+
+    def on_message(self, m, _t) -> None:
+        self.msgs.append(m)
+
+    def on_link(self, up: bool, gen: int, _d: str) -> None:
+        self.links.append((up, gen))
+
+    def link(self, url: str, **kw) -> MavlinkLink:
+        return MavlinkLink(url, on_message=self.on_message, on_link=self.on_link, **kw)
+
+
+def _parse(data: bytes) -> list:
+    p = mavlink2.MAVLink(None, 2, 2)
+    p.robust_parsing = True
+    return [m for m in p.parse_buffer(data) or [] if m.get_type() != "BAD_DATA"]
+
+
+def test_endpoint_validation():
+    assert parse_endpoint("tcp:127.0.0.1:5760") == ("tcp", "tcp:127.0.0.1:5760")
+    assert parse_endpoint("udpin:0.0.0.0:14550")[0] == "udp"
+    assert parse_endpoint("/dev/ttyACM0") == ("serial", "/dev/ttyACM0")
+    for bad in ("tcp:127.0.0.1", "tcp:host:99999", "udp:14550", "127.0.0.1:5760", ""):
+        with pytest.raises(ValueError):
+            parse_endpoint(bad)
+
+
+def test_link_udpin_learns_the_peer_and_answers():
+    port = _free_udp_port()
+    sink = _Sink()
+    link = sink.link(f"udpin:127.0.0.1:{port}")
+    link.start()
+    peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    peer.settimeout(3.0)
+    try:
+        wait_for(lambda: sink.links == [(True, 1)], 3, what="udp link up")
+        mav = mavlink2.MAVLink(None, 1, 1)
+        wait_for(lambda: peer.sendto(_autopilot_heartbeat(mav), ("127.0.0.1", port)) and
+                 any(m.get_type() == "HEARTBEAT" for m in sink.msgs), 3, period_s=0.1,
+                 what="the peer's HEARTBEAT through udpin")
+        assert link.send(_companion_heartbeat())
+        (m,) = _parse(peer.recv(1024))
+        assert (m.get_type(), m.get_srcSystem(), m.get_srcComponent(), m.type) == ("HEARTBEAT", 1, 191, 18)
+    finally:
+        link.stop()
+        peer.close()
+
+
+def test_link_udpout_sends_and_receives_answers():
+    port = _free_udp_port()
+    peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    peer.bind(("127.0.0.1", port))
+    peer.settimeout(3.0)
+    sink = _Sink()
+    link = sink.link(f"udpout:127.0.0.1:{port}")
+    link.start()
+    try:
+        wait_for(lambda: link.connected, 3, what="udpout link up")
+        assert link.send(_companion_heartbeat())
+        data, addr = peer.recvfrom(1024)
+        assert _parse(data)[0].type == 18
+        peer.sendto(_autopilot_heartbeat(mavlink2.MAVLink(None, 1, 1)), addr)
+        wait_for(lambda: any(m.get_type() == "HEARTBEAT" for m in sink.msgs), 3, what="the answer through udpout")
+    finally:
+        link.stop()
+        peer.close()
+
+
+def test_link_serial_pty_and_unplug():
+    import os
+
+    master, slave = os.openpty()
+    path = os.ttyname(slave)
+    sink = _Sink()
+    link = sink.link(path, baud=57600, reconnect_max_s=0.5)
+    link.start()
+    try:
+        wait_for(lambda: link.connected, 3, what="serial link up")
+        mav = mavlink2.MAVLink(None, 1, 1)
+        os.write(master, b"\x00garbage" + _autopilot_heartbeat(mav))
+        wait_for(lambda: any(m.get_type() == "HEARTBEAT" for m in sink.msgs), 3, what="HEARTBEAT over the pty")
+        assert link.counters["bad_data"] >= 1
+        assert link.send(_companion_heartbeat())
+        got = b""
+        deadline = time.monotonic() + 3
+        while not _parse(got) and time.monotonic() < deadline:
+            ready, _, _ = select.select([master], [], [], 0.1)
+            if ready:
+                got += os.read(master, 1024)
+        assert _parse(got)[0].get_srcComponent() == 191
+        # unplug: the device goes away; the link notices, keeps retrying, never raises
+        os.close(master)
+        os.close(slave)
+        master = slave = -1
+        wait_for(lambda: (False, 1) in sink.links, 5, what="the link noticing the unplugged serial port")
+        wait_for(lambda: link.counters["connect_failures"] >= 1, 5, what="reopen attempts")
+        assert not link.send(_companion_heartbeat()) and link.counters["tx_dropped"] >= 1
+    finally:
+        link.stop()
+        for fd in (master, slave):
+            if fd >= 0:
+                os.close(fd)
+
+
+def test_link_tcp_waits_for_a_late_peer_with_backoff():
+    port = free_port()
+    sink = _Sink()
+    link = sink.link(f"tcp:127.0.0.1:{port}", reconnect_min_s=0.1, reconnect_max_s=0.4)
+    link.start()
+    srv = None
+    try:
+        wait_for(lambda: link.counters["connect_failures"] >= 3, 5, what="refused connection attempts")
+        srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        srv.bind(("127.0.0.1", port))
+        srv.listen(1)
+        srv.settimeout(3.0)
+        conn, _ = srv.accept()
+        wait_for(lambda: sink.links == [(True, 1)], 3, what="tcp link up")
+        conn.sendall(_autopilot_heartbeat(mavlink2.MAVLink(None, 1, 1)))
+        wait_for(lambda: sink.msgs, 3, what="HEARTBEAT over tcp")
+        conn.close()
+        wait_for(lambda: (False, 1) in sink.links, 3, what="the link noticing the closed peer")
+        conn2, _ = srv.accept()
+        wait_for(lambda: (True, 2) in sink.links, 3, what="the reconnection")
+        assert link.counters["reconnects"] == 1
+        conn2.close()
+    finally:
+        t = time.monotonic()
+        link.stop()
+        assert time.monotonic() - t < 2.0
+        if srv is not None:
+            srv.close()
