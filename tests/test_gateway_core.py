@@ -61,14 +61,13 @@ class Harness:
                               self.t)
 
     def connect(self, mode: int = ap.GUIDED, base_mode: int = ARMED, ack_intervals: bool = True):
-        self.step([LinkEvent(True, 1), hb(mode, base_mode)])
+        out = self.step([LinkEvent(True, 1), hb(mode, base_mode)])
         if ack_intervals:
-            for _ in range(10):  # ACK every SET_MESSAGE_INTERVAL
-                out = self.step()
+            for _ in range(10):  # ACK every SET_MESSAGE_INTERVAL (the next one goes out in the ACK's step)
                 acks = [CommandAckIn(1, 1, m.command, 0, 1, 191) for m in out.mavlink
                         if isinstance(m, SendCommandLong) and m.command == ap.MAV_CMD_SET_MESSAGE_INTERVAL]
-                if acks:
-                    self.step(acks, dt=0.0)
+                out = self.step(acks)
+            assert self.core.counters["intervals_ok"] == 6
 
     def run(self, seconds: float, dt: float = 0.02, heartbeat=None, refresh_velocity: bool = False):
         """Step for ``seconds``; returns every output. heartbeat: a HeartbeatIn re-sent each 0.2 s."""
