@@ -285,3 +285,47 @@ def test_params_cross_checks():
         load(EstimatorParams, {"heave_period_min_s": 30.0})
     with pytest.raises(ParamError):
         load(EstimatorParams, {"stale_after_s": -1.0})
+
+
+@pytest.mark.parametrize("sea_state", [4, 5])
+def test_on_the_simulators_ship_in_irregular_seas(sea_state):
+    """The simulator's Pierson-Moskowitz sea through the ship's heave RAO, a turning route, RTK noise and latency."""
+    waves = pytest.importorskip("deckland.services.sim.waves", reason="the simulator's waves module is not there")
+    ship_mod = pytest.importorskip("deckland.services.sim.ship", reason="the simulator's ship module is not there")
+    rng = np.random.default_rng(2)
+    sea = waves.Sea(rng, sea_state)
+    ship = ship_mod.Ship(rng, 0.0, 0.0, 30.0, 5.0, route="turning")
+    est = PlatformEstimator(EstimatorParams())
+    dt, t, next_meas = 0.02, 0.0, 0.0
+    pending: list[RtkSolution] = []
+    rows = []
+    while t < 300.0:
+        h, hr, *_ = sea.deck(t, ship.north_m, ship.east_m, ship.heading_rad, ship.vn_mps, ship.ve_mps)
+        if t >= next_meas - 1e-9:
+            next_meas += 0.1
+            pending.append(sol(T0 + t, ship.north_m + rng.normal(0, 0.015), ship.east_m + rng.normal(0, 0.015),
+                               -h + rng.normal(0, 0.03), ship.vn_mps, ship.ve_mps, -hr + rng.normal(0, 0.05)))
+        while pending and pending[0].sample_time_s + 0.1 <= T0 + t + 1e-9:
+            est.update(pending.pop(0))
+        if t > 60.0 and abs(t / 0.04 - round(t / 0.04)) < 1e-6:
+            rows.append((t, -h, est.step(T0 + t)))
+        ship.step(dt)
+        t += dt
+    times = np.array([r[0] for r in rows])
+    truth = np.array([r[1] for r in rows])
+    kf = np.array([r[2].down_m for r in rows])
+    lp = np.array([r[2].down_filtered_m for r in rows])
+    sigma = float(np.std(truth))
+    assert best_lag_s(kf, truth) <= 0.08 and best_lag_s(lp, truth) >= 0.8
+    assert abs(rows[-1][2].heave_sigma_m - sigma) < 0.25 * sigma
+    for k, (max_sigma, max_hold) in {4: (0.45, 0.5), 8: (0.7, 0.6)}.items():
+        fc_err, hold_err = [], []
+        for r in rows:
+            j = int(np.searchsorted(times, r[0] + k * 0.25 - 1e-6))
+            if j < len(times) and abs(times[j] - r[0] - k * 0.25) < 0.02:
+                fc_err.append(truth[j] - r[2].forecast_down_m[k])
+                hold_err.append(truth[j] - r[2].down_m)
+        rms_fc, rms_hold = float(np.sqrt(np.mean(np.square(fc_err)))), float(np.sqrt(np.mean(np.square(hold_err))))
+        print(f"sea state {sea_state}: heave sigma {sigma:.2f} m, forecast {k * 0.25:.0f} s: rms {rms_fc:.3f} m "
+              f"(hold-last {rms_hold:.3f} m)")
+        assert rms_fc < max_sigma * sigma and rms_fc < max_hold * rms_hold
