@@ -36,12 +36,14 @@ class SimParams(Params, kw_only=True):
     ship_start_north_m: Float("m", -1e5, 1e5, "Initial deck centre north of the origin, NED") = 100.0
     ship_start_east_m: Float("m", -1e5, 1e5, "Initial deck centre east of the origin, NED") = 0.0
     deck_radius_m: Float("m", 0.2, 20.0, "Radius of the landing deck (landing circle)") = 1.5
-    ship_deck_radius_m: Float("m", 0.2, 100.0,
+    ship_deck_radius_m: Float("m", 0.2, 10000.0,
                               "Radius of the ship's deck structure around the landing circle; contact there "
                               "(outside deck_radius_m) is a missed_deck; beyond it the vehicle falls to the sea") = 6.0
     deck_height_m: Float("m", 0.0, 50.0, "Deck above mean sea level (ship at rest)") = 3.0
-    ship_heave_period_s: Float("s", 1.0, 30.0, "Natural period of the ship's heave (second-order RAO)") = 7.0
+    ship_heave_period_s: Float("s", 1.0, 30.0, "Natural period of the ship's heave (second-order RAO)") = 5.0
     ship_heave_damping: Float("", 0.05, 2.0, "Damping ratio of the heave RAO") = 0.5
+    ship_length_m: Float("m", 2.0, 400.0, "Ship length (averages the wave excitation along the hull)") = 25.0
+    ship_beam_m: Float("m", 1.0, 80.0, "Ship beam (averages the roll excitation)") = 7.0
     ship_roll_period_s: Float("s", 1.0, 30.0, "Natural roll period of the ship") = 8.0
     ship_pitch_period_s: Float("s", 1.0, 30.0, "Natural pitch period of the ship") = 5.0
     ship_roll_pitch_damping: Float("", 0.05, 2.0, "Damping ratio of the roll and pitch RAOs") = 0.3
@@ -61,9 +63,13 @@ class SimParams(Params, kw_only=True):
     frame_length_m: Float("m", 0.05, 3.0, "Frame length along body x (projected areas for drag)") = 0.40
     frame_width_m: Float("m", 0.05, 3.0, "Frame width along body y") = 0.28
     frame_height_m: Float("m", 0.02, 2.0, "Frame height along body z") = 0.18
+    rotor_drag_nspm: Float("N s/m", 0.0, 20.0,
+                           "Rotor induced (momentum) drag: force per unit air-relative speed in the rotor plane; "
+                           "0.82 makes the steady lean match ArduPilot SITL's hexa (0.3 m/s^2 per m/s)") = 0.82
     air_density_kgm3: Float("kg/m^3", 0.5, 1.5, "Air density") = 1.225
     hover_thrust: Float("", 0.1, 0.9, "Hover thrust as a fraction of full thrust (MOT_THST_HOVER); sets full thrust") = 0.39
     rotor_max_radps: Float("rad/s", 100.0, 5000.0, "Rotor speed at full thrust") = 1000.0
+    motor_time_constant_s: Float("s", 0.0, 0.5, "First-order lag of each rotor's thrust (0 = instant)") = 0.05
     yaw_torque_ratio_m: Float("m", 0.001, 0.1, "Rotor reaction torque per unit thrust, d/b") = 0.016
     battery_capacity_mah: Float("mAh", 100.0, 50000.0, "Battery capacity (4S LiPo)") = 5000.0
     # ---------------------------------------------------------------- emulated ArduCopter
@@ -75,7 +81,7 @@ class SimParams(Params, kw_only=True):
     accel_z_mps2: Float("m/s^2", 0.2, 5.0, "WPNAV_ACCEL_Z: vertical acceleration limit of the shaper") = 1.0
     jerk_xy_mps3: Float("m/s^3", 0.5, 50.0, "PSC_JERK_XY") = 5.0
     jerk_z_mps3: Float("m/s^3", 0.5, 50.0, "PSC_JERK_Z") = 5.0
-    takeoff_speed_mps: Float("m/s", 0.2, 5.0, "Climb rate of NAV_TAKEOFF (SITL measured 2.29 m/s)") = 2.3
+    takeoff_speed_mps: Float("m/s", 0.2, 5.0, "NAV_TAKEOFF climb speed (WPNAV_SPEED_UP; SITL: 2.5 peak, 2.29 mean)") = 2.5
     land_speed_high_mps: Float("m/s", 0.2, 5.0, "LAND descent rate above land_alt_low_m (SITL measured 1.54)") = 1.5
     land_speed_mps: Float("m/s", 0.1, 2.0, "LAND_SPEED: final descent rate below land_alt_low_m") = 0.5
     land_alt_low_m: Float("m", 1.0, 50.0, "LAND_ALT_LOW: height above home below which LAND slows down") = 10.0
@@ -83,6 +89,9 @@ class SimParams(Params, kw_only=True):
     disarm_delay_s: Float("s", 0.0, 127.0, "DISARM_DELAY: auto-disarm after this long landed and armed (0 = off)") = 10.0
     rtl_alt_m: Float("m", 1.0, 300.0, "RTL_ALT: return altitude above home") = 15.0
     arming_check_position: Bool("Refuse to arm in GUIDED/LOITER/RTL/LAND/BRAKE before a position estimate") = True
+    prearm_ok_after_s: Float("s", 0.0, 120.0,
+                             "Boot time before which arming fails 'Arm: Gyros inconsistent' (SITL: 24 s)") = 0.0
+    takeoff_spool_s: Float("s", 0.0, 10.0, "NAV_TAKEOFF: time from the command to lift-off (SITL measured 3.3 s)") = 3.3
     ekf_position_ok_after_s: Float("s", 0.0, 120.0,
                                    "Boot time after which the emulated EKF has a position estimate (SITL: 41.5 s)") = 0.0
     # ---------------------------------------------------------------- geodesy: origin = RTK base station
