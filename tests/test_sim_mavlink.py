@@ -213,7 +213,12 @@ def velocity(m, vx: float, vy: float, vz: float, target_system: int = 1) -> None
 
 
 def position(m, timeout_s: float = 2.0):
-    return recv(m, "LOCAL_POSITION_NED", timeout_s)
+    """The newest LOCAL_POSITION_NED (pymavlink's socket buffer holds older ones)."""
+    last = None
+    while (msg := m.recv_match(type="LOCAL_POSITION_NED", blocking=False)) is not None:
+        last = msg
+    fresh = recv(m, "LOCAL_POSITION_NED", timeout_s)
+    return fresh if fresh is not None else last
 
 
 # ---------------------------------------------------------------------------------------------- protocol
@@ -414,9 +419,13 @@ def test_takeoff_climbs_and_velocity_moves_only_in_guided(real_sim):
         velocity(m, 2, 0, 0)
         time.sleep(0.1)
     p1 = position(m)
-    assert p1.x - p0.x > 2.5, (p0, p1)
+    assert p1.x - p0.x > 2.5, (vars(p0), vars(p1))
     assert p1.vx > 1.5
-    # GUID_TIMEOUT (3 s): without setpoints the vehicle stops
-    recv(m, "LOCAL_POSITION_NED", timeout_s=10, cond=lambda p: math.hypot(p.vx, p.vy) < 0.2)
+    # GUID_TIMEOUT (3 s): without setpoints it keeps flying for 3 s, then stops (SITL: < 0.2 m/s 4.4 s after)
+    t_sp = p1.time_boot_ms
+    flying = recv(m, "LOCAL_POSITION_NED", timeout_s=5, cond=lambda p: p.time_boot_ms >= t_sp + 2500)
+    assert flying.vx > 1.5, vars(flying)
+    stopped = recv(m, "LOCAL_POSITION_NED", timeout_s=10, cond=lambda p: math.hypot(p.vx, p.vy) < 0.2)
+    assert t_sp + 3000 < stopped.time_boot_ms < t_sp + 7000, (t_sp, vars(stopped))
     tgt = recv(m, "POSITION_TARGET_LOCAL_NED")
-    assert abs(tgt.vx) < 0.05
+    assert abs(tgt.vx) < 0.05 and abs(tgt.vy) < 0.05

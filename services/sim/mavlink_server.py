@@ -325,7 +325,12 @@ class MavlinkServer:
         self._send(c, c.mav.command_ack_encode(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
 
     def _queue_text(self, result: int, text: str | None) -> None:
-        if text:
+        """Send the model's queued STATUSTEXTs; the text a command returned too unless it was among them
+        (ArduCopterModel queues what it returns; a model that only returns its text is served as well)."""
+        queued = self.autopilot.pop_statustexts()
+        for sev, t in queued:
+            self._broadcast_text(sev, t)
+        if text and all(t != text for _, t in queued):
             sev = MAV.MAV_SEVERITY_INFO if result == MAV.MAV_RESULT_ACCEPTED else MAV.MAV_SEVERITY_CRITICAL
             self._broadcast_text(sev, text)
 
