@@ -109,6 +109,7 @@ class HeaveFrequencyEstimator:
         self.period_s = period_init_s
         self.period_min_s, self.period_max_s = period_min_s, period_max_s
         self.gain, self.hysteresis_m = gain, hysteresis_m
+        self.band_sigmas = 0.0
         self._armed_sign = 0  # sign of the last excursion outside the hysteresis band
         self._prev: tuple[float, float] | None = None  # (t, h)
         self._last_crossing_s: float | None = None
@@ -118,10 +119,11 @@ class HeaveFrequencyEstimator:
     def w0_radps(self) -> float:
         return 2.0 * math.pi / self.period_s
 
-    def update(self, t: float, h: float) -> None:
+    def update(self, t: float, h: float, sigma_m: float = 0.0) -> None:
+        """One heave sample; the band is max(hysteresis_m, band_sigmas * sigma_m)."""
         prev = self._prev
         self._prev = (t, h)
-        if abs(h) > self.hysteresis_m:
+        if abs(h) > max(self.hysteresis_m, self.band_sigmas * sigma_m):
             sign = 1 if h > 0 else -1
             if self._armed_sign == 0:
                 self._armed_sign = sign
@@ -157,6 +159,7 @@ class PlatformEstimator:
         self._freq = HeaveFrequencyEstimator(params.heave_period_init_s, params.heave_period_min_s,
                                              params.heave_period_max_s, params.heave_period_gain,
                                              params.heave_hysteresis_m)
+        self._freq.band_sigmas = params.heave_hysteresis_sigmas
         self._h: _Kalman | None = None  # horizontal [n, e, vn, ve]
         self._v: _Kalman | None = None  # vertical [mean_down, heave_up, heave_up_rate]
         self._t: float | None = None  # epoch of the filter state (last accepted solution)
@@ -174,6 +177,7 @@ class PlatformEstimator:
         f = self._freq
         f.period_min_s, f.period_max_s = params.heave_period_min_s, params.heave_period_max_s
         f.gain, f.hysteresis_m = params.heave_period_gain, params.heave_hysteresis_m
+        f.band_sigmas = params.heave_hysteresis_sigmas
         f.period_s = min(max(f.period_s, f.period_min_s), f.period_max_s)
 
     # ------------------------------------------------------------------ model
@@ -295,7 +299,7 @@ class PlatformEstimator:
             tau = max(min(p.heave_sigma_tau_s, self._since_init_s), dt)  # running mean at first, then EMA
             a = 1.0 - math.exp(-dt / tau)
             self._heave_var = max(self._heave_var + a * (heave * heave - self._heave_var), 1e-12)
-            self._freq.update(s.sample_time_s, heave)
+            self._freq.update(s.sample_time_s, heave, self.heave_sigma_m)
         self._last_meas_down = s.down_m
         self._t = s.sample_time_s
         self._last_fix = s.fix

@@ -26,6 +26,8 @@ class EstimatorParams(Params, kw_only=True):
     heave_hysteresis_m: Float("m", 0.0, 2.0, "Heave must leave +-this band between two zero crossings") = 0.03
     heave_q_scale: Float("1", 0.01, 1000.0, "Multiplier of the heave oscillator's process noise (model mismatch: "
                          "irregular seas are not one sinusoid)") = 2.0
+    heave_hysteresis_sigmas: Float("1", 0.0, 3.0, "Zero-crossing band in running heave sigmas (the band is the larger "
+                                   "of this and heave_hysteresis_m)") = 0.25
     heave_sigma_tau_s: Float("s", 1.0, 1000.0, "Time constant of the running heave standard deviation") = 60.0
     heave_sigma_floor_m: Float("m", 0.001, 5.0, "Lower bound of the heave sigma used to size the process noise") = 0.05
     gate_sigma: Float("1", 2.0, 100.0, "Innovation gate, in innovation standard deviations") = 6.0

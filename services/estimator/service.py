@@ -54,7 +54,8 @@ def build(ctx: ServiceContext) -> tuple[Service, Callable[[float], None]]:
         elif core.counters["accepted"] == 0:
             svc.set_status("degraded", f"no platform RTK solution yet on {keys.rtk_solution(rover)}")
         else:
-            svc.set_status("degraded", f"deck estimate invalid: fix {state.rtk_fix}, age {state.rtk_age_s:.1f} s")
+            why = "stale" if state.rtk_age_s > core.params.stale_after_s else f"fix {state.rtk_fix}"
+            svc.set_status("degraded", f"deck estimate invalid ({why})")  # stable text: logged once per change
 
     return svc, tick
 
