@@ -45,6 +45,9 @@ class World:
         self.deck_ok = self.vehicle_ok = self.status_ok = True
         self.fix = "fix"
         self.contact_vd: float | None = None
+        self.status_period_s = 0.0  # > 0: the status refreshes only this often (lags the command results)
+        self.ignore_mode = False  # the autopilot accepts set_mode but stays in its mode
+        self._status = None
 
     def deck_down(self, t: float) -> float:
         return self.deck_mean_down - self.amp * math.sin(self.w * (t - 1_000_000.0))
@@ -70,6 +73,10 @@ class World:
         st = AutopilotStatus(stamp_s=t, sample_time_s=t, connected=True, mode=self.mode, custom_mode=4,
                              armed=self.armed, system_status=4,
                              landed_state="on_ground" if self.on_deck else "in_air")
+        if self.status_period_s > 0:
+            if self._status is None or t - self._status.stamp_s >= self.status_period_s - 1e-9:
+                self._status = st
+            st = self._status
         results, self.results = self.results, []
         return FsmInputs(deck=deck, deck_recv_s=t if self.deck_ok else t - 100, vehicle=veh,
                          vehicle_recv_s=t if self.vehicle_ok else t - 100, status=st,
@@ -84,11 +91,11 @@ class World:
             ok = c.action not in self.refuse
             if ok:
                 if c.action == "set_mode":
-                    self.mode = c.mode
+                    self.mode = self.mode if self.ignore_mode else c.mode
                 elif c.action == "arm":
                     self.armed = True
                 elif c.action == "takeoff":
-                    ok = self.armed and self.mode == "GUIDED"
+                    ok = self.armed and (self.mode == "GUIDED" or self.ignore_mode)
                     self.takeoff_alt = c.altitude_m if ok else 0.0
                 elif c.action == "disarm":
                     ok = self.on_deck
@@ -258,6 +265,22 @@ def test_takeoff_without_autopilot_answer_times_out_to_idle():
     r.send("takeoff")
     r.run(r.p.autopilot_command_timeout_s + 0.5)
     assert r.state() == State.IDLE and "no answer" in r.fsm.reason
+
+
+def test_takeoff_with_a_lagging_autopilot_status_still_hands_over():
+    r = Run()
+    r.w.status_period_s = 0.5  # the results arrive long before the status shows GUIDED and armed
+    r.to_hover()
+    assert r.path() == ["TAKEOFF", "HOVER"]
+
+
+def test_takeoff_not_confirmed_by_the_status_returns_to_idle():
+    r = Run(tau_s=1e9)  # stays on the deck
+    r.w.ignore_mode = True  # set_mode "accepted" but the mode never changes
+    r.send("takeoff")
+    r.run(r.p.autopilot_command_timeout_s + 1.0)
+    assert r.state() == State.IDLE and "did not confirm GUIDED" in r.fsm.reason
+    assert r.w.sent[-1].action == "disarm"
 
 
 def test_takeoff_refused_without_healthy_data():

@@ -198,6 +198,8 @@ class LandingFsm:
         self._takeoff_steps: list[AutopilotCommand] = []
         self._takeoff_op = ""  # operator command id answered when the takeoff is accepted
         self._takeoff_accepted = False
+        self._takeoff_accepted_s = 0.0
+        self._takeoff_confirmed = False
         self._armed_by_us = False
         self._contact_s: float | None = None
         self._odo_offset_down_m: float | None = None
@@ -394,6 +396,7 @@ class LandingFsm:
             self._armed_by_us = True
         if action == "takeoff":
             self._takeoff_accepted = True
+            self._takeoff_accepted_s = now
             if self._takeoff_op:
                 self._answer(self._takeoff_op, "takeoff", True, f"taking off to {self.p.takeoff_alt_m:g} m", now)
                 self._takeoff_op = ""
@@ -428,6 +431,7 @@ class LandingFsm:
                 return answer(False, f"unhealthy: {hl.why()}")
             self._takeoff_op = cmd.id
             self._takeoff_accepted = False
+            self._takeoff_confirmed = False
             self._armed_by_us = False
             self.land_requested = False
             steps = [AutopilotCommand(stamp_s=now, sample_time_s=now, id="", action="arm"),
@@ -550,7 +554,18 @@ class LandingFsm:
             self._engaged, self._touchdown, self._filtered = False, False, True
             self._ref_m = g.safety_height_m if g.safety_height_m is not None else 0.0
             self._rate_mps = 0.0
-            if self._takeoff_accepted:
+            if self._takeoff_accepted and not self._takeoff_confirmed:
+                # the status (2-10 Hz) lags the command results: wait for it to show GUIDED and armed
+                if hl.link_ok and hl.guided and hl.armed:
+                    self._takeoff_confirmed = True
+                elif now - self._takeoff_accepted_s > p.autopilot_command_timeout_s:
+                    why = f"autopilot status did not confirm GUIDED and armed ({hl.why()})"
+                    if hl.link_ok and hl.armed and not hl.on_ground:
+                        self._go(State.FAILSAFE, f"during takeoff: {why}", now)
+                    else:
+                        self._abandon_takeoff(f"takeoff failed: {why}", now)
+                    return
+            if self._takeoff_confirmed:
                 if not hl.link_ok or not hl.guided:
                     self._go(State.FAILSAFE, f"during takeoff: {hl.why()}", now)
                 elif g.safety_height_m is not None and g.safety_height_m >= p.takeoff_handover_m:
