@@ -175,7 +175,8 @@ def test_no_forwarding_without_heartbeat_or_link():
     assert setpoints(h.run(0.2, refresh_velocity=True))
     outs = h.run(2.0, refresh_velocity=True)  # no more HEARTBEATs
     late = setpoints(outs[60:])
-    assert late == [] and "HEARTBEAT" in h.core.hold_reason
+    assert late and all(s.hold for s in late)  # HEARTBEAT lost while flying GUIDED: hold, never forward
+    assert "HEARTBEAT" in h.core.hold_reason and not h.core.forwarding
     h.step([LinkEvent(False, 1)])
     assert "link" in h.core.hold_reason and not h.core.forwarding
 
@@ -392,3 +393,12 @@ def test_shutdown_sends_a_hold_only_when_forwarding():
     h.step()
     (sp,) = h.core.shutdown_outputs()
     assert sp.hold and (sp.vn_mps, sp.ve_mps, sp.vd_mps) == (0.0, 0.0, 0.0) and sp.yaw_rad == pytest.approx(0.3)
+
+
+def test_heartbeat_gap_requests_intervals_again():
+    h = Harness(link_timeout_s=1.0)
+    h.connect()
+    h.run(2.0)  # autopilot reboots: no HEARTBEAT for 2 s, the link (serial/UDP) stays up
+    assert not h.core.connected(h.t)
+    sent = commands_sent([h.step([hb()])], 511)
+    assert sent and h.core.counters["autopilot_heartbeat_resumed"] == 1

@@ -380,6 +380,11 @@ class GatewayCore:
             if not self._from_target(ev):
                 self.counters["heartbeats_other"] += 1
                 return
+            if math.isfinite(self.ap.last_heartbeat_s) and now - self.ap.last_heartbeat_s > self.p.link_timeout_s:
+                # HEARTBEATs are back after a gap (autopilot reboot on a serial/UDP link that stayed up):
+                # its message intervals are back to the defaults, ask again
+                self._intervals_dirty = True
+                self.counters["autopilot_heartbeat_resumed"] += 1
             self.ap.last_heartbeat_s = now
             self.ap.custom_mode = ev.custom_mode
             self.ap.base_mode = ev.base_mode
@@ -552,7 +557,10 @@ class GatewayCore:
         if not self.link_up:
             return False, "no autopilot link", False
         if not self.connected(now):
-            return False, "no autopilot HEARTBEAT", False
+            # the last known state decides whether a hold is sent: a setpoint outside GUIDED is ignored by
+            # ArduCopter, so holding on a lost HEARTBEAT is harmless and stops a vehicle still in GUIDED
+            last = self.ap is not None and self.ap.custom_mode == ap.GUIDED and self.ap.armed
+            return False, "no autopilot HEARTBEAT", last
         assert self.ap is not None
         if self.ap.custom_mode != ap.GUIDED:
             return False, f"mode {ap.mode_name(self.ap.custom_mode)}, not GUIDED", False
