@@ -353,3 +353,26 @@ def test_nmea_quality_mapping():
     fix, _ = parse(RTK / "rnx2rtkp/geonet_kin.nmea")
     single, _ = parse(RTK / "rnx2rtkp/geonet_single.nmea")
     assert fix[0].sd_north_m < single[0].sd_north_m
+
+
+def test_header_contradicting_the_configured_format_is_reported():
+    core = RelayCore(RelayConfig(rover="r", source_format="llh", origin=JD_BASE))
+    sols = core.feed((RTK / "rnx2rtkp/jd_kin_xyz_vel.pos").read_bytes(), 0.0)
+    assert sols == []
+    assert core.counters.rejected["format_mismatch"] == 1  # the legend line, once
+    assert core.counters.rejected["out_of_range"] == 714  # ECEF metres are no latitudes
+
+
+def test_nmea_gga_without_rmc_takes_the_date_from_the_last_rmc_or_from_now():
+    lines = (RTK / "rnx2rtkp/jd_kin.nmea").read_bytes().splitlines(keepends=True)
+    ref = [s.sample_time_s for s in parse(RTK / "rnx2rtkp/jd_kin.nmea")[0]]
+    gga = b"".join(ln for ln in lines if b"GGA" in ln)
+    # no RMC at all: the UTC day nearest to `now`
+    core = RelayCore(RelayConfig(rover="r", source_format="nmea", origin=JD_BASE))
+    sols = core.feed(gga, ref[0] + 3600.0)
+    assert [s.sample_time_s for s in sols] == ref and not any(s.has_velocity for s in sols)
+    # only the first RMC: its date carries on
+    core = RelayCore(RelayConfig(rover="r", source_format="nmea", origin=JD_BASE))
+    sols = core.feed(lines[0] + gga, 0.0)
+    assert [s.sample_time_s for s in sols] == ref
+    assert sum(s.has_velocity for s in sols) == 1

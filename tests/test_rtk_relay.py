@@ -332,3 +332,31 @@ def test_start_errors_are_clear(procs, tmp_path: Path):
                            "--format", "enu")
         out, _ = p.communicate(timeout=30)
         assert p.returncode == 2 and "cannot open source" in out.decode()
+
+
+@pytest.mark.process
+@needs_ref
+def test_options_and_params_from_the_config_file(procs, zenoh_router, zsession, tmp_path: Path):
+    from deckland.shared.messages import ParamState
+
+    path = RTK / "rnx2rtkp/jd_kin_enu.pos"
+    cfg = tmp_path / "deckland.toml"
+    cfg.write_text(f'vehicle = "hexa9"\n\n[rtk-relay.deck]\nsource = "file://{path}"\nformat = "enu"\n'
+                   f'origin = [{JD_BASE.lat_deg!r}, {JD_BASE.lon_deg!r}, {JD_BASE.height_m!r}]\n'
+                   'replay_fast = true\nstale_after_s = 12.5\nmin_fix = "fix"\n')
+    col = Collector(zsession, "deck")
+    states: list[ParamState] = []
+    sub = zsession.declare_subscriber(keys.params("deck", "rtk-relay"),
+                                      lambda s: states.append(decode(s.payload.to_bytes(), ParamState)))
+    try:
+        procs.deckland("run", "rtk-relay", "--config", str(cfg), "--rover", "deck", "--connect", zenoh_router)
+        wait_for(lambda: len(col.sols) >= 714, 20, what="every epoch of the enu file")
+        s = col.sols[0][1]
+        # header ref pos (9 decimals) vs the configured origin: sub-mm apart, so sub-mm of shift
+        assert (s.north_m, s.east_m, s.down_m) == pytest.approx((98.0893, -41.3733, -11.7346), abs=1e-3)
+        assert s.lat_deg == pytest.approx(53.283574912, abs=1e-8)  # lat/lon from the origin + baseline
+        wait_for(lambda: states, 10, what="the params state")
+        assert states[-1].values["stale_after_s"] == 12.5 and states[-1].values["min_fix"] == "fix"
+    finally:
+        sub.undeclare()
+        col.close()

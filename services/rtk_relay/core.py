@@ -198,7 +198,11 @@ class RelayCore:
 
     def _on_header(self, line: str) -> None:
         h = self.header
+        before = h.source_format
         parse_header_line(line, h)
+        fmt = self.cfg.source_format
+        if h.source_format is not None and h.source_format != before and fmt != "nmea" and h.source_format != fmt:
+            self._reject("format_mismatch", f"header says {h.source_format}, configured {fmt}", line)
         if h.ref_pos is not None and "ref pos" in line:
             try:
                 base = frame_from_ref_pos(h.ref_pos, h.ref_pos_is_ecef)

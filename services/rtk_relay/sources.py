@@ -137,10 +137,16 @@ class Source(threading.Thread):
         return self._stop_ev.is_set()
 
     def _emit(self, kind: str, data: bytes = b"", detail: str = "") -> None:
-        try:
-            self.out.put(SourceEvent(kind, time.time(), data, detail), timeout=1.0)
-        except queue.Full:
-            self.dropped_events += 1
+        """Queue an event; blocks while the queue is full (back-pressure on the stream), gives up when stopping."""
+        ev = SourceEvent(kind, time.time(), data, detail)
+        while True:
+            try:
+                self.out.put(ev, timeout=0.5)
+                return
+            except queue.Full:
+                if self.stopping:
+                    self.dropped_events += 1
+                    return
 
     def _on_connected(self, detail: str) -> None:
         self.connections += 1
