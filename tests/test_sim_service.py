@@ -6,17 +6,20 @@ from __future__ import annotations
 import os
 import signal
 import socket
+import threading
 import time
 import uuid
 
 import pytest
 from conftest import free_port, wait_for
+from deckland.services.sim.params import SimParams
+from deckland.services.sim.service import SimLoop
 from deckland.shared import keys
 from deckland.shared.codec import decode, encode
-from deckland.shared.messages import ParamUpdate, ParamUpdateResult, SimTruth
+from deckland.shared.messages import ContactEvent, ParamUpdate, ParamUpdateResult, SimTruth
+from deckland.shared.params import update
 from pymavlink import mavutil
-
-pytestmark = pytest.mark.process
+from test_sim_mavlink import FakeWorld
 
 
 def _world_ready() -> None:
@@ -49,6 +52,7 @@ def _connect_retry(port: int, timeout_s: float = 20.0) -> None:
     pytest.fail(f"nothing listening on {port} after {timeout_s} s")
 
 
+@pytest.mark.process
 def test_sim_process_serves_truth_mavlink_gnss_and_stops_on_sigint(procs, zenoh_router, zsession):
     _world_ready()
     mav, gv, gp = free_port(), free_port(), free_port()
@@ -110,6 +114,7 @@ def test_sim_process_serves_truth_mavlink_gnss_and_stops_on_sigint(procs, zenoh_
             s.undeclare()
 
 
+@pytest.mark.process
 def test_sim_bad_options_exit_2(procs):
     p = procs.deckland("run", "sim", "--connect", "tcp/127.0.0.1:1", "--sea-state", "12",
                        "--mavlink-port", str(free_port()))
@@ -120,6 +125,7 @@ def test_sim_bad_options_exit_2(procs):
     assert p.returncode == 2 and b"rate-hz" in out, out.decode()[-2000:]
 
 
+@pytest.mark.process
 def test_sim_port_in_use_exits_2(procs):
     _world_ready()
     with socket.socket() as s:
@@ -130,3 +136,107 @@ def test_sim_port_in_use_exits_2(procs):
                            "--gnss-vehicle-port", str(free_port()), "--gnss-platform-port", str(free_port()))
         out, _ = p.communicate(timeout=30)
     assert p.returncode == 2 and str(port).encode() in out, out.decode()[-2000:]
+
+
+@pytest.mark.process
+def test_contact_event_is_published_and_republished(procs, zenoh_router, zsession):
+    _world_ready()
+    mav = free_port()
+    contacts: list[tuple[float, ContactEvent]] = []
+    sub = zsession.declare_subscriber(keys.sim_contact(), lambda s: contacts.append(
+        (time.monotonic(), decode(s.payload.to_bytes(), ContactEvent))))
+    try:
+        procs.deckland("run", "sim", "--connect", zenoh_router, "--mavlink-port", str(mav), "--speed", "4",
+                       "--gnss-vehicle-port", str(free_port()), "--gnss-platform-port", str(free_port()))
+        _connect_retry(mav)
+        m = mavutil.mavlink_connection(f"tcp:127.0.0.1:{mav}", source_system=255, source_component=190)
+        try:
+            def cmd(c: int, *p: float) -> int:
+                m.mav.command_long_send(1, 1, c, 0, *(list(p) + [0.0] * (7 - len(p))))
+                ack = m.recv_match(type="COMMAND_ACK", blocking=True, timeout=3,
+                                   condition=f"COMMAND_ACK.command=={c}")
+                assert ack is not None, f"no ACK for {c}"
+                return ack.result
+
+            assert cmd(176, 1, 4) == 0
+            assert cmd(400, 1) == 0
+            assert cmd(22, 0, 0, 0, 0, 0, 0, 3.0) == 0
+            up = m.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=20,
+                              condition="GLOBAL_POSITION_INT.relative_alt>2500")
+            assert up is not None, "no climb"
+            assert contacts == [], "no contact while flying"
+            assert cmd(176, 1, 9) == 0  # LAND
+        finally:
+            m.close()
+        wait_for(lambda: contacts, 30, what="ContactEvent after LAND")
+        wait_for(lambda: len(contacts) >= 3, 5, what="ContactEvent republished")
+        first = contacts[0][1]
+        assert first.outcome == "landed", first
+        assert all(c.sim_time_s == first.sim_time_s for _, c in contacts), "the same first contact"
+        gaps = [b[0] - a[0] for a, b in zip(contacts, contacts[1:], strict=False)]
+        assert all(0.7 < g < 1.3 for g in gaps), gaps
+    finally:
+        sub.undeclare()
+
+
+# ---------------------------------------------------------------------------------------------- SimLoop pacing
+
+
+def _loop(world, **kw) -> SimLoop:
+    loop = SimLoop(world, mavlink_port=0, gnss_ports={"vehicle": 0, "platform": 0}, **kw)
+    loop.open()
+    return loop
+
+
+def _run_for(loop: SimLoop, wall_s: float) -> None:
+    th = threading.Thread(target=loop.run, daemon=True)
+    th.start()
+    time.sleep(wall_s)
+    loop.stop()
+    th.join(5)
+    assert not th.is_alive()
+    loop.close()
+    assert loop.error is None, loop.error
+
+
+def test_loop_follows_the_wall_clock_times_speed():
+    for speed in (1.0, 3.0):
+        w = FakeWorld()
+        loop = _loop(w, rate_hz=100.0, speed=speed)
+        t0 = time.monotonic()
+        _run_for(loop, 1.5)
+        assert w.t_s == pytest.approx(speed * (time.monotonic() - t0), rel=0.1), speed
+        assert loop.counters["resyncs"] == 0
+
+
+class SlowWorld(FakeWorld):
+    def step(self, dt: float) -> None:
+        super().step(dt)
+        time.sleep(0.012)  # slower than the 5 ms step
+
+
+def test_loop_counts_overruns_and_resyncs():
+    w = SlowWorld()
+    loop = _loop(w, rate_hz=200.0)
+    _run_for(loop, 1.5)
+    assert loop.counters["overruns"] > 50
+    assert loop.counters["resyncs"] >= 1
+    assert w.t_s < 1.0  # it could not keep up
+
+
+def test_loop_applies_params_between_steps():
+    w = FakeWorld()
+    loop = _loop(w, rate_hz=100.0)
+    th = threading.Thread(target=loop.run, daemon=True)
+    th.start()
+    try:
+        p = update(SimParams(), {"wind_mps": 7.0, "gnss_rate_hz": 2.0, "vehicle_fix": "float"})
+        loop.set_params(p)
+        wait_for(lambda: w.params.wind_mps == 7.0, 2, what="params applied")
+        assert loop.receivers["vehicle"].config.rate_hz == 2.0
+        assert loop.receivers["vehicle"].config.fix_mode == "float"
+        assert loop.receivers["platform"].config.fix_mode == "fix"
+    finally:
+        loop.stop()
+        th.join(5)
+        loop.close()

@@ -275,6 +275,7 @@ class SimLoop:
         self.error: BaseException | None = None
         self.steps = 0
         self.rtf = 0.0
+        self._io_error_log_s = -math.inf
 
     # ------------------------------------------------------------------ lifecycle
     def open(self) -> None:
@@ -349,7 +350,14 @@ class SimLoop:
                 return
             first = False
             for key, mask in self.sel.select(max(timeout, 0.0)):
-                key.data(key.fileobj, mask)
+                try:
+                    key.data(key.fileobj, mask)
+                except Exception:  # a bug serving one socket must not stop the simulation
+                    self.counters["io_errors"] += 1
+                    now = self._clock()
+                    if now - self._io_error_log_s > 5.0:
+                        self._io_error_log_s = now
+                        self.log.exception("serving a socket failed (%d so far)", self.counters["io_errors"])
             if timeout <= 0.0:
                 return
 
@@ -463,7 +471,12 @@ def run(ctx: ServiceContext) -> int:
                 contact_pub.put(ContactEvent(**{**{f: getattr(c, f) for f in ContactEvent.__struct_fields__},
                                                 "stamp_s": now}))
                 state["contact_sent_s"] = now
-        svc.counters.update({k: v - svc.counters.get(k, 0) for k, v in loop.counters.items()})
+        try:
+            counts = dict(loop.counters)
+        except RuntimeError:  # the loop thread added a key while we copied: next tick
+            counts = {}
+        for k, v in counts.items():
+            svc.counters[k] = v
         if loop.error is not None:
             svc.set_status("error", f"simulation stopped: {loop.error}")
             svc.stop()
