@@ -402,3 +402,83 @@ def test_heartbeat_gap_requests_intervals_again():
     assert not h.core.connected(h.t)
     sent = commands_sent([h.step([hb()])], 511)
     assert sent and h.core.counters["autopilot_heartbeat_resumed"] == 1
+
+
+# ---------------------------------------------------------------------------------------------- lockstep bridge
+
+
+class StubCopter:
+    """The autopilot-model interface LockstepGateway drives (like services/sim/autopilot.py: ArduCopterModel)."""
+
+    def __init__(self) -> None:
+        self.custom_mode, self.armed, self.refuse = 0, False, ""
+        self.texts: list[tuple[int, str]] = []
+        self.setpoints: list[tuple] = []
+
+    def arm(self, arm: bool, force: bool = False):
+        if arm and self.refuse:
+            self.texts.append((2, self.refuse))
+            return 4, self.refuse
+        self.armed = arm
+        return 0, None
+
+    def takeoff(self, altitude_m: float):
+        return (0, None) if self.armed and self.custom_mode == 4 else (4, None)
+
+    def set_mode(self, custom_mode: int):
+        self.custom_mode = custom_mode
+        return 0, None
+
+    def set_position_target_local_ned(self, frame, type_mask, x, y, z, vx, vy, vz, afx, afy, afz, yaw, yaw_rate):
+        self.setpoints.append((frame, type_mask, vx, vy, vz, yaw))
+
+    def landed_state(self) -> int:
+        return 2 if self.armed else 1
+
+    def base_mode(self) -> int:
+        return 217 if self.armed else 89
+
+    def system_status(self) -> int:
+        return 4 if self.armed else 3
+
+    def pop_statustexts(self):
+        t, self.texts = self.texts, []
+        return t
+
+
+def test_lockstep_bridge_commands_and_forwarding():
+    from deckland.services.gateway.lockstep import LockstepGateway
+
+    model = StubCopter()
+    gw = LockstepGateway(GatewayParams(), model)
+    t = 0.0
+
+    def run_until_result(c: AutopilotCommand):
+        nonlocal t
+        out = gw.step(t, commands=[c])
+        for _ in range(100):
+            if out.results:
+                return out.results[0]
+            t += 0.02
+            out = gw.step(t)
+        raise AssertionError("no result")
+
+    gw.step(t)
+    t += 0.02
+    assert run_until_result(cmd("set_mode", "m", mode="GUIDED")).accepted and model.custom_mode == 4
+    model.refuse = "Arm: Need Position Estimate"
+    r = run_until_result(cmd("arm", "a"))
+    assert not r.accepted and r.reason == "Arm: Need Position Estimate"
+    model.refuse = ""
+    assert run_until_result(cmd("arm", "b")).accepted and model.armed
+    assert run_until_result(cmd("takeoff", "c", altitude_m=5.0)).accepted
+    v = vel(1.0, 2.0, -0.5, yaw=0.4)
+    for i in range(10):
+        t += 0.04
+        gw.step(t, velocity=v, velocity_recv_s=t, velocity_count=i + 1, yaw_rad=0.1)
+    assert model.setpoints[-1] == (1, 2503, 1.0, 2.0, -0.5, pytest.approx(0.4))
+    n = len(model.setpoints)
+    for _ in range(50):  # commands stop: hold with the model's yaw
+        t += 0.02
+        gw.step(t, velocity=v, velocity_recv_s=t - 2.0, velocity_count=10, yaw_rad=0.1)
+    assert model.setpoints[n:] and model.setpoints[-1] == (1, 2503, 0.0, 0.0, 0.0, pytest.approx(0.1))
