@@ -220,3 +220,33 @@ def test_tcp_clients_receive_lines_at_the_configured_rate(rate_hz):
         wall = [t for t, _ in lines]
         assert (wall[-1] - wall[0]) / (len(wall) - 1) == pytest.approx(1.0 / rate_hz, rel=0.15)
     assert math.isclose(float(got["vehicle"][0][1].split()[1]), float(got["vehicle2"][0][1].split()[1]), abs_tol=0.11)
+
+
+def test_lines_match_the_world_antenna_truth_without_noise():
+    """Real World (moving deck, flying nothing): with zero noise the platform line is the antenna's truth at the
+    GNSS epoch, through the frame's geodesy; velocity columns are north, east, up."""
+    from deckland.services.sim.world import World
+
+    params = update(SimParams(), {"sea_state": 4, "ship_speed_mps": 5.0, "gnss_fix_sd_m": 0.0,
+                                  "gnss_vel_sd_mps": 0.0, "gnss_latency_s": 0.05})
+    world = World(params, seed=2)
+    loop = SimLoop(world, rate_hz=200.0, unix0=T0 + 0.0123)
+    sent: list[str] = []
+    loop.line_servers["platform"].broadcast = lambda data: sent.append(data.decode())  # type: ignore[method-assign]
+    hist: list[tuple[float, tuple]] = []
+    for _ in range(600):  # 3 s
+        loop.step_once()
+        hist.append((loop.unix0 + world.t_s, world.antenna_truth("platform")))
+    assert 28 <= len(sent) <= 30
+    times = np.array([t for t, _ in hist])
+    truth = np.array([v for _, v in hist])
+    speeds = []
+    for line in sent:
+        sol = parse_llh(line)
+        t = gpst_to_unix(sol.week, sol.tow_s)
+        ref = [np.interp(t, times, truth[:, i]) for i in range(6)]
+        n, e, d = world.frame.llh_to_ned(sol.lat_deg, sol.lon_deg, sol.height_m)
+        assert (n, e, d) == pytest.approx(ref[:3], abs=2e-3)
+        assert (sol.vn_mps, sol.ve_mps, sol.vu_mps) == pytest.approx((ref[3], ref[4], -ref[5]), abs=2e-3)
+        speeds.append(math.hypot(sol.vn_mps, sol.ve_mps))
+    assert np.mean(speeds) == pytest.approx(5.0, abs=0.5), "the ship's speed is in the velocity columns"
