@@ -354,3 +354,104 @@ def test_print_comparison_table():
     """Prints the sim-vs-SITL table collected by the tests above (run with -s to see it)."""
     for line in COMPARISON:
         print(line)
+
+
+# ------------------------------------------------------------------------------------------------------ interface
+def _flying_world(alt: float = 10.0, **kw) -> World:
+    w = World(SimParams(**kw), seed=3)
+    ap = w.autopilot
+    assert ap.set_mode(A.GUIDED)[0] == A.MAV_RESULT_ACCEPTED
+    assert ap.arm(True) == (A.MAV_RESULT_ACCEPTED, "Arming motors")
+    assert ap.takeoff(alt)[0] == A.MAV_RESULT_ACCEPTED
+    for _ in range(int((6.0 + alt / 2.0) / 0.01)):
+        w.step(0.01)
+    assert not w.on_deck and abs(-w.snapshot().ap_down_m - alt) < 0.3
+    return w
+
+
+def _fly(w: World, seconds: float, sp: tuple | None = None, mask: int = 3527, yaw: float = 0.0,
+         yaw_rate: float = 0.0, frame: int = 1) -> None:
+    for k in range(int(round(seconds / 0.01))):
+        if sp is not None and k % 10 == 0:
+            w.autopilot.set_position_target_local_ned(frame, mask, 0, 0, 0, *sp, 0, 0, 0, yaw, yaw_rate)
+        w.step(0.01)
+
+
+def test_yaw_held_when_given_and_rate_followed():
+    w = _flying_world()
+    _fly(w, 8.0, (0.0, 2.0, 0.0), mask=2503, yaw=math.radians(-30.0))  # fly east, nose held at -30 deg
+    assert abs(math.degrees(w.body.yaw) + 30.0) < 1.0
+    assert abs(w.body.ve - 2.0) < 0.1
+    _fly(w, 8.0, (0.0, 2.0, 0.0), mask=3527)  # yaw ignored: nose turns toward travel (east)
+    assert abs(math.degrees(w.body.yaw) - 90.0) < 2.0
+    y0 = w.body.yaw
+    _fly(w, 2.0, (0.0, 0.0, 0.0), mask=1479, yaw_rate=math.radians(20.0))
+    assert 30.0 < math.degrees(w.body.yaw - y0) < 45.0  # ~20 deg/s for 2 s (with the attitude lag)
+
+
+def test_unsupported_frames_and_masks_are_ignored():
+    w = _flying_world()
+    n0 = w.autopilot.ignored_setpoints
+    _fly(w, 3.0, (3.0, 0.0, 0.0), frame=8)  # BODY_NED: not supported here
+    _fly(w, 3.0, (3.0, 0.0, 0.0), mask=0b110111111000)  # a position setpoint
+    _fly(w, 3.0, (3.0, 0.0, 0.0), mask=3527 & ~(1024 | 2048) | 512)  # force
+    assert w.autopilot.ignored_setpoints >= n0 + 30
+    assert math.hypot(w.body.vn, w.body.ve) < 0.1
+    _fly(w, 3.0, (3.0, 0.0, 0.0))
+    assert abs(w.body.vn - 3.0) < 0.2
+
+
+def test_velocity_limits_of_table_6_7():
+    w = _flying_world(alt=40.0)
+    _fly(w, 6.0, (0.0, 0.0, -8.0))
+    assert abs(w.body.vd + 4.0) < 0.15  # ascent 4 m/s
+    _fly(w, 9.0, (0.0, 0.0, 8.0))  # 1 m/s^2 vertical: 6.5 s to reverse
+    assert abs(w.body.vd - 2.5) < 0.15  # descent 2.5 m/s
+    _fly(w, 8.0, (30.0, 0.0, 0.0))
+    assert abs(math.hypot(w.body.vn, w.body.ve) - 10.0) < 0.3  # horizontal 10 m/s
+
+
+def test_refusals_and_statustexts():
+    w = World(SimParams(ekf_position_ok_after_s=5.0), seed=1)
+    ap = w.autopilot
+    assert ap.takeoff(10.0) == (A.MAV_RESULT_FAILED, None)  # disarmed
+    ap.set_mode(A.GUIDED)
+    assert ap.arm(True) == (A.MAV_RESULT_FAILED, "Arm: Need Position Estimate")
+    assert ap.pop_statustexts() == [(2, "Arm: Need Position Estimate")]
+    assert ap.base_mode() == 89 and not ap.armed
+    ap.set_mode(A.LAND)
+    assert ap.arm(True)[0] == A.MAV_RESULT_FAILED
+    for _ in range(600):
+        w.step(0.01)
+    ap.set_mode(A.GUIDED)
+    assert ap.arm(True) == (A.MAV_RESULT_ACCEPTED, "Arming motors")
+    assert ap.base_mode() == 217 and ap.landed_state() == A.MAV_LANDED_STATE_ON_GROUND
+    # setpoints while landed are ignored until a takeoff command
+    _fly(w, 2.0, (1.0, 0.0, -1.0))
+    assert w.on_deck and ap.ignored_setpoints >= 20
+    assert ap.takeoff(10.0)[0] == A.MAV_RESULT_ACCEPTED
+    assert ap.position_target()["type_mask"] == A.REPORT_MASK_POSITION
+    _fly(w, 6.0)
+    assert not w.on_deck and ap.landed_state() == A.MAV_LANDED_STATE_TAKEOFF
+    assert ap.takeoff(10.0)[0] == A.MAV_RESULT_FAILED  # already flying
+    # a velocity setpoint during the takeoff climb takes over
+    _fly(w, 3.0, (0.0, 0.0, 0.0))
+    assert abs(w.body.vd) < 0.2 and ap.landed_state() == A.MAV_LANDED_STATE_IN_AIR
+    assert ap.position_target()["type_mask"] == A.REPORT_MASK_VELOCITY
+    # disarm in the air: refused without force, accepted with 21196
+    assert ap.arm(False) == (A.MAV_RESULT_FAILED, None)
+    assert ap.armed
+    ap.set_mode(A.BRAKE)
+    assert ap.position_target() is None  # only sent in GUIDED
+    assert ap.arm(False, force=True) == (A.MAV_RESULT_ACCEPTED, "Disarming motors")
+    assert not ap.armed and ap.base_mode() == 89
+
+
+def test_guided_landing_on_deck_then_auto_disarm():
+    w = _flying_world(alt=5.0)
+    _fly(w, 14.0, (0.0, 0.0, 0.5))
+    ap = w.autopilot
+    assert w.on_deck and w.contact is not None and w.contact.outcome == "landed"
+    assert ap.land_complete and ap.armed and ap.landed_state() == A.MAV_LANDED_STATE_ON_GROUND
+    _fly(w, 11.0)
+    assert not ap.armed  # DISARM_DELAY 10 s
