@@ -13,6 +13,7 @@ from deckland.services.fsm.params import FsmParams
 from deckland.shared.messages import (
     DECK_FORECAST_LEN,
     DECK_FORECAST_STEP_S,
+    AutopilotOdometry,
     AutopilotStatus,
     CommandResult,
     DeckState,
@@ -48,6 +49,8 @@ class World:
         self.status_period_s = 0.0  # > 0: the status refreshes only this often (lags the command results)
         self.ignore_mode = False  # the autopilot accepts set_mode but stays in its mode
         self._status = None
+        self.report_landed_state = True  # False: the autopilot never reports on_ground (contact by height only)
+        self.odometry = False  # publish AutopilotOdometry (its local NED origin is 3 m below the RTK origin)
 
     def deck_down(self, t: float) -> float:
         return self.deck_mean_down - self.amp * math.sin(self.w * (t - 1_000_000.0))
@@ -72,13 +75,18 @@ class World:
                           sd_east_m=0.01, sd_down_m=0.02, age_s=0.5, ratio=10.0, source_format="llh")
         st = AutopilotStatus(stamp_s=t, sample_time_s=t, connected=True, mode=self.mode, custom_mode=4,
                              armed=self.armed, system_status=4,
-                             landed_state="on_ground" if self.on_deck else "in_air")
+                             landed_state=("on_ground" if self.on_deck else "in_air") if self.report_landed_state
+                             else "undefined")
         if self.status_period_s > 0:
             if self._status is None or t - self._status.stamp_s >= self.status_period_s - 1e-9:
                 self._status = st
             st = self._status
         results, self.results = self.results, []
+        odo = AutopilotOdometry(stamp_s=t, sample_time_s=t, time_boot_s=t - 999_000.0, north_m=self.error_m,
+                                east_m=0.0, down_m=self.veh_down - 3.0, vn_mps=0.0, ve_mps=0.0, vd_mps=self.veh_vd,
+                                roll_rad=0.0, pitch_rad=0.0, yaw_rad=0.0) if self.odometry else None
         return FsmInputs(deck=deck, deck_recv_s=t if self.deck_ok else t - 100, vehicle=veh,
+                         odometry=odo, odometry_recv_s=t,
                          vehicle_recv_s=t if self.vehicle_ok else t - 100, status=st,
                          status_recv_s=t if self.status_ok else t - 100, commands=commands or [],
                          autopilot_results=results)
@@ -311,6 +319,19 @@ def test_takeoff_timeout_in_the_air_hands_over_to_the_controller():
     assert r.out.state.engaged
 
 
+def test_abort_during_takeoff_before_liftoff_cancels_it():
+    r = Run(tau_s=1e9)
+    r.w.silent.add("takeoff")  # still waiting for the takeoff's answer
+    r.send("takeoff")
+    r.run(0.3)
+    r.send("abort")
+    r.run(0.2)
+    assert r.state() == State.IDLE and "cancelled" in r.fsm.reason
+    res = {x.command: x for x in r.results}
+    assert res["abort"].accepted and not res["takeoff"].accepted
+    assert r.w.sent[-1].action == "disarm"
+
+
 def test_land_during_takeoff_is_queued():
     r = Run()
     r.send("takeoff")
@@ -479,6 +500,58 @@ def test_touchdown_timeout_without_contact_aborts():
     r.until(in_state(State.TOUCHDOWN), 90, "TOUCHDOWN")
     r.until(in_state(State.ABORT), 4, "ABORT")
     assert "no contact within 3" in r.fsm.reason
+
+
+def test_descent_timeout_goes_around():
+    p = FsmParams(descent_timeout_s=8.0)
+    r = Run(p)
+    r.to_hover()
+    r.send("land")
+    r.run(1.0)
+    r.w.tau = 1e9  # the vehicle stops following the reference
+    r.until(lambda r: "ABORT" in r.path(), 9, "ABORT on the DESCENT timeout")
+    # the vehicle is still near the hover height: ABORT -> HOVER -> DESCENT (land flag on) in one tick
+    assert any(tr.to_state == State.ABORT and "DESCENT timeout" in tr.reason for tr in r.fsm.transitions)
+    assert r.out.state.retries == 1
+
+
+def test_hold_during_touchdown_aborts():
+    p = FsmParams(touchdown_descent_mps=0.1, final_hold_s=0.5, permission_policy="thesis")
+    r = Run(p)
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.TOUCHDOWN), 90, "TOUCHDOWN")
+    r.send("hold")
+    r.run(0.2)
+    assert r.state() == State.ABORT and not r.fsm.land_requested and "land flag off" in r.fsm.reason
+
+
+def test_contact_detected_by_height_when_the_autopilot_does_not_report_it():
+    r = Run()
+    r.w.report_landed_state = False
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.TOUCHDOWN), 90, "TOUCHDOWN")
+    r.until(lambda r: r.fsm._contact_s is not None, 20, "contact")
+    assert r.w.on_deck and "contact" in r.fsm.reason
+    r.until(in_state(State.LANDED), 10, "LANDED")
+
+
+def test_odometry_gives_the_abort_height_when_rtk_is_lost():
+    p = FsmParams(abort_timeout_s=60.0)
+    r = Run(p)
+    r.w.odometry = True
+    r.to_hover()
+    r.send("land")
+    r.until(lambda r: r.w.height() < 9.0, 30, "descending")
+    r.send("abort")
+    r.run(0.2)
+    r.w.vehicle_ok = False  # RTK lost while climbing: ABORT keeps climbing, judged on the shifted odometry
+    r.until(lambda r: r.state() != State.ABORT, 20, "end of the climb")
+    assert r.state() == State.FAILSAFE and "climb done" in r.fsm.reason
+    assert r.w.height() >= p.hover_height_m - p.abort_height_tolerance_m - 0.2
+    assert r.out.state.height_above_deck_m == pytest.approx(r.w.height(), abs=0.2)  # from odometry
+    assert not r.out.state.data_ok
 
 
 def test_abort_timeout_goes_to_hover():

@@ -158,6 +158,7 @@ class Health:
 class Geometry:
     horizontal_error_m: float | None = None  # from RTK (vehicle) and the deck estimate
     height_m: float | None = None  # height above the deck from RTK (descending decisions)
+    height_filtered_m: float | None = None  # height above the wave-filtered deck (what DESCENT tracks)
     safety_height_m: float | None = None  # RTK, else autopilot odometry shifted into the RTK frame
     closing_mps: float | None = None  # vehicle down velocity minus deck down velocity (positive = approaching)
 
@@ -339,6 +340,7 @@ class LandingFsm:
                 de = deck.east_m + deck.ve_mps * lag - veh.east_m
                 g.horizontal_error_m = math.hypot(dn, de)
                 g.height_m = deck.down_m + deck.vd_mps * lag - veh.down_m - p.vehicle_height_offset_m
+                g.height_filtered_m = deck.down_filtered_m - veh.down_m - p.vehicle_height_offset_m
                 g.safety_height_m = g.height_m
                 if veh.has_velocity:
                     g.closing_mps = veh.vd_mps - deck.vd_mps
@@ -594,6 +596,8 @@ class LandingFsm:
 
         if s == State.DESCENT:
             self._filtered = True
+            # the height it tracks: above the wave-filtered deck (the raw one heaves under it)
+            hf = g.height_filtered_m if g.height_filtered_m is not None else h
             self._ramp(p.small_cylinder_top_m, dt, p.descent_rate_mps, p.climb_rate_mps)
             inside = self._in_large()
             outside_s = self._timer("outside", not inside, dt)
@@ -601,9 +605,10 @@ class LandingFsm:
             if outside_s >= p.outside_large_timeout_s:
                 self._fail(f"outside the large cylinder for {p.outside_large_timeout_s:g} s "
                            f"(error {g.horizontal_error_m or math.nan:.1f} m > {p.large_cylinder_radius_m:g} m)", now)
-            elif (h is not None and h <= p.small_cylinder_top_m + p.cylinder_height_tolerance_m
+            elif (hf is not None and hf <= p.small_cylinder_top_m + p.cylinder_height_tolerance_m
                   and inside_s >= p.inside_large_required_s and self._in_small_radius()):
-                self._go(State.FINAL, f"at the small cylinder's top ({h:.1f} m), inside for {inside_s:.1f} s", now)
+                self._go(State.FINAL, f"at the small cylinder's top ({hf:.1f} m above the filtered deck), "
+                                      f"inside for {inside_s:.1f} s", now)
             elif elapsed > p.descent_timeout_s:
                 self._fail(f"DESCENT timeout ({p.descent_timeout_s:g} s)", now)
             return
