@@ -410,3 +410,73 @@ def test_params_refuse_bad_values():
     with pytest.raises(ParamError) as ei:
         load(ControllerParams, {"kp_alt": -1.0, "yaw_mode": "spin"})
     assert set(ei.value.errors) == {"kp_alt", "yaw_mode"}
+
+
+# ------------------------------------------------------------------ estimator + controller + GUIDED-like plant
+
+
+def _deck_loop(sea_state: int, heave_lead_s: float, touchdown_at_s: float | None, duration_s: float, seed: int = 5):
+    """The simulator's ship in an irregular sea -> platform RTK at 10 Hz -> PlatformEstimator -> Controller (raw deck,
+    2 m above it, then touchdown at 0.5 m/s) -> plant. Returns (height errors while holding, closing speed at contact)."""
+    waves = pytest.importorskip("deckland.services.sim.waves", reason="the simulator's waves module is not there")
+    ship_mod = pytest.importorskip("deckland.services.sim.ship", reason="the simulator's ship module is not there")
+    from deckland.services.estimator.core import PlatformEstimator
+    from deckland.services.estimator.params import EstimatorParams
+
+    rng = np.random.default_rng(seed)
+    sea = waves.Sea(rng, sea_state)
+    ship = ship_mod.Ship(rng, 0.0, 0.0, 0.0, 4.0, route="turning", turn_period_s=40.0)
+    est = PlatformEstimator(EstimatorParams())
+    ctl = Controller(load(ControllerParams, {"heave_lead_s": heave_lead_s}))
+    pl = GuidedPlant(pos=(0.0, 0.0, -2.0))
+    t, next_meas, next_ctl, cmd = 0.0, 0.0, 0.0, np.zeros(3)
+    hold_err, closing = [], None
+    while t < duration_s:
+        h, hr, *_ = sea.deck(t, ship.north_m, ship.east_m, ship.heading_rad, ship.vn_mps, ship.ve_mps)
+        deck_down, deck_vd = -h, -hr
+        if t >= next_meas - 1e-9:
+            next_meas += 0.1
+            est.update(RtkSolution(
+                stamp_s=T0 + t, sample_time_s=T0 + t, rover="platform", fix="fix", quality=1, num_sats=12,
+                lat_deg=0.0, lon_deg=0.0, height_m=0.0, north_m=ship.north_m + rng.normal(0, 0.015),
+                east_m=ship.east_m + rng.normal(0, 0.015), down_m=deck_down + rng.normal(0, 0.03), has_velocity=True,
+                vn_mps=ship.vn_mps, ve_mps=ship.ve_mps, vd_mps=deck_vd + rng.normal(0, 0.05), sd_north_m=0.015,
+                sd_east_m=0.015, sd_down_m=0.03, sd_vel_mps=0.05, age_s=1.0, ratio=5.0, source_format="llh"))
+        if t >= next_ctl - 1e-9:
+            next_ctl += 0.04
+            now = T0 + t
+            td = touchdown_at_s is not None and t >= touchdown_at_s
+            f = fsm(now, height_ref_m=2.0, use_filtered_deck=False, touchdown=td, descent_rate_mps=0.5 if td else 0.0)
+            c = ctl.step(ControllerInputs(fsm=f, deck=est.step(now), rtk=rtk(now, pl.pos, pl.vel),
+                                          odometry=odo(now, pl.pos, pl.vel)), now)
+            cmd = np.array([c.vn_mps, c.ve_mps, c.vd_mps])
+            if t > 60.0 and not td:
+                hold_err.append((deck_down - pl.pos[2]) - 2.0)
+        if touchdown_at_s is not None and t >= touchdown_at_s and pl.pos[2] >= deck_down:
+            closing = float(pl.vel[2] - deck_vd)
+            break
+        pl.step(cmd)
+        ship.step(0.01)
+        t += 0.01
+    return np.array(hold_err), closing
+
+
+def test_estimator_and_controller_hold_height_above_a_heaving_deck():
+    errs = {lead: _deck_loop(5, lead, None, 120.0)[0] for lead in (0.0, 0.6)}
+    rms = {lead: float(np.sqrt(np.mean(e**2))) for lead, e in errs.items()}
+    print(f"sea state 5, 2 m above the raw deck: height error rms {rms[0.0]:.3f} m without lead, "
+          f"{rms[0.6]:.3f} m with the 0.6 s forecast lead")
+    assert rms[0.6] < 0.5 * rms[0.0]
+    assert rms[0.6] < 0.35
+
+
+def test_touchdown_closing_speed_is_the_commanded_rate():
+    speeds = []
+    for k in range(6):
+        start = 70.0 + 2.3 * k  # different wave phases
+        _, closing = _deck_loop(5, 0.6, start, start + 20.0, seed=10 + k)
+        assert closing is not None, "no contact"
+        speeds.append(closing)
+    print("closing speeds at contact (commanded 0.5 m/s relative):", ", ".join(f"{s:.2f}" for s in speeds))
+    assert all(0.05 < s < 1.1 for s in speeds)
+    assert abs(float(np.mean(speeds)) - 0.5) < 0.2
