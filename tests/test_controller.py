@@ -480,3 +480,16 @@ def test_touchdown_closing_speed_is_the_commanded_rate():
     print("closing speeds at contact (commanded 0.5 m/s relative):", ", ".join(f"{s:.2f}" for s in speeds))
     assert all(0.05 < s < 1.1 for s in speeds)
     assert abs(float(np.mean(speeds)) - 0.5) < 0.2
+
+
+def test_engaged_without_any_deck_holds_position_and_altitude():
+    ctl = Controller(ControllerParams())
+    pos, vel = [0.0, 0.0, -7.0], [0.0, 0.0, 0.0]
+    c = None
+    for k in range(50):  # the vehicle drifts east at 0.5 m/s (wind): the controller pushes back, never descends
+        now = T0 + 0.04 * k
+        pos[1] += 0.5 * 0.04
+        vel[1] = 0.5
+        c = ctl.step(ControllerInputs(fsm=fsm(now), deck=None, rtk=rtk(now, pos, vel), odometry=odo(now, pos, vel)), now)
+        assert c.engaged and c.vd_mps <= 0.0
+    assert c is not None and c.ve_mps < -0.5 and c.err_east_m == pytest.approx(-pos[1] + 0.02, abs=0.03)

@@ -143,6 +143,7 @@ class Controller:
         self._last_deck: DeckState | None = None
         self._fsm_hold_height: float | None = None  # latched height above the deck while the FSM is stale
         self._deck_hold_down: float | None = None  # latched absolute down while the deck is lost
+        self._hold_ne: np.ndarray | None = None  # latched position when there never was a deck
         self.mode = "idle"
 
     def set_params(self, params: ControllerParams) -> None:
@@ -240,10 +241,10 @@ class Controller:
             self._yaw_hold = _wrap_pi(odo.yaw_rad) if odo is not None else None
         self._engaged = engaged
         if last is None:
-            self._fsm_hold_height = self._deck_hold_down = None
+            self._fsm_hold_height = self._deck_hold_down = self._hold_ne = None
             return self._idle(now, inp, "idle (no fsm state)", False)
         if not engaged:
-            self._fsm_hold_height = self._deck_hold_down = None
+            self._fsm_hold_height = self._deck_hold_down = self._hold_ne = None
             return self._idle(now, inp, "idle", False)
         if veh is None:
             return self._idle(now, inp, "no vehicle position: zero velocity", True)
@@ -254,7 +255,7 @@ class Controller:
         # ---------------- target (deck) horizontal and the deck's down
         ref_deck = self._last_deck if deck_fresh else None
         if ref_deck is not None:
-            self._deck_hold_down = None
+            self._deck_hold_down = self._hold_ne = None
             lead = min(max(now - ref_deck.sample_time_s, 0.0), p.deck_timeout_s)
             t_ne = np.array([ref_deck.north_m + ref_deck.vn_mps * lead, ref_deck.east_m + ref_deck.ve_mps * lead])
             v_t = np.array([ref_deck.vn_mps, ref_deck.ve_mps])
@@ -268,8 +269,10 @@ class Controller:
                 t_ne = np.array([lost.north_m + lost.vn_mps * follow, lost.east_m + lost.ve_mps * follow])
                 v_t = np.array([lost.vn_mps, lost.ve_mps]) if since < p.deck_loss_follow_s else np.zeros(2)
                 deck_down_raw = lost.down_m
-            else:  # never had a deck: hold where we are
-                t_ne = veh.pos[:2].copy()
+            else:  # never had a deck: hold the position where it went missing
+                if self._hold_ne is None:
+                    self._hold_ne = veh.pos[:2].copy()
+                t_ne = self._hold_ne
                 v_t = np.zeros(2)
                 deck_down_raw = None
             if self._deck_hold_down is None:
