@@ -91,7 +91,6 @@ class PredictivePermission:
     """Permission from the deck forecast (see module docstring)."""
 
     name = "predictive"
-    SUBSTEPS = 5  # integration steps per forecast step
 
     def __init__(self, params: FsmParams) -> None:
         self.p = params
@@ -122,50 +121,40 @@ class PredictivePermission:
         if age_s > self.p.max_forecast_latency_s:
             self.detail = f"forecast {age_s:.2f} s old"
             return False
-        horizon_s = (len(fc) - 1) * dt
+        n_seg = len(fc) - 1
+        horizon_s = n_seg * dt
         t = max(0.0, age_s) + self.p.decision_latency_s  # start of the push, seconds after sample_time_s
         if t >= horizon_s:
             self.detail = "forecast too short"
             return False
-
-        def seg(tt: float) -> int:
-            return min(int(tt / dt), len(fc) - 2)
-
-        def deck_down(tt: float) -> float:
-            k = seg(tt)
-            return fc[k] + (fc[k + 1] - fc[k]) * (tt - k * dt) / dt
-
-        def deck_vd(tt: float) -> float:  # piecewise-constant down velocity of the forecast
-            k = seg(tt)
-            return (fc[k + 1] - fc[k]) / dt
-
-        h = dt / self.SUBSTEPS
-        t_start = t
-        veh_down = deck_down(t) - self.p.small_cylinder_bottom_m
-        max_rise = max(0.0, -deck_vd(t))
+        # The forecast is linear between samples: the deck's down velocity is constant on each segment, so is the
+        # vehicle's, and the gap (height above the deck) is linear: contact is solved exactly per segment.
+        gap = self.p.small_cylinder_bottom_m
+        k = int(t / dt)
+        max_rise = 0.0
         contact_t: float | None = None
-        veh_vd = 0.0
-        while t < horizon_s - 1e-9:
-            vd = deck_vd(t)
+        closing = 0.0
+        while k < n_seg:
+            vd = (fc[k + 1] - fc[k]) / dt
             max_rise = max(max_rise, -vd)
             veh_vd = min(self.p.touchdown_descent_mps + self.p.deck_tracking_fraction * vd,
                          self.p.vehicle_max_descent_mps)
-            step = min(h, horizon_s - t)
-            veh_down += veh_vd * step
-            t += step
-            if veh_down >= deck_down(t):
-                contact_t = t
+            seg_end = (k + 1) * dt
+            closing = veh_vd - vd  # rate at which the gap shrinks
+            if closing > 0 and gap <= closing * (seg_end - t):
+                contact_t = t + gap / closing
                 break
+            gap -= closing * (seg_end - t)
+            t = seg_end
+            k += 1
         if contact_t is None:
             self.max_rise_mps = max_rise
-            self.detail = f"no contact predicted within the {horizon_s - t_start:.1f} s forecast"
+            self.detail = f"no contact predicted within the {horizon_s:.1f} s forecast"
             return False
-        closing = veh_vd - deck_vd(min(contact_t, horizon_s - 1e-9))
         # keep checking the deck's rise a little after the predicted contact (timing error)
-        tt = contact_t
-        while tt < min(contact_t + self.p.contact_margin_s, horizon_s) - 1e-9:
-            max_rise = max(max_rise, -deck_vd(tt))
-            tt += h
+        k_end = min(n_seg, int((contact_t + self.p.contact_margin_s) / dt) + 1)
+        for j in range(k + 1, k_end):
+            max_rise = max(max_rise, -(fc[j + 1] - fc[j]) / dt)
         self.contact_in_s = contact_t - max(0.0, age_s)
         self.closing_mps = closing
         self.max_rise_mps = max_rise
