@@ -41,9 +41,18 @@ class PlotsPanel:
     def update(self, history: History, now: float, window_s: float) -> None:
         cols = history.columns(since_t=now - window_s)
         t = cols["t"] - now
-        if len(t) < 2:
-            return
-        self.err.data = (t, cols["horizontal_error_m"])
-        self.height.data = (t, cols["height_above_deck_m"], cols["heave_up_m"])
-        self.vel.data = (t, cols["vn_cmd_mps"], cols["ve_cmd_mps"], cols["vd_cmd_mps"])
-        self.fsm.data = (t, cols["fsm_state"])
+        for handle, names in ((self.err, ("horizontal_error_m",)), (self.height, ("height_above_deck_m", "heave_up_m")),
+                              (self.vel, ("vn_cmd_mps", "ve_cmd_mps", "vd_cmd_mps")), (self.fsm, ("fsm_state",))):
+            data = finite_rows(t, *(cols[n] for n in names))
+            if data is not None:
+                handle.data = data
+
+
+def finite_rows(t: np.ndarray, *ys: np.ndarray) -> tuple[np.ndarray, ...] | None:
+    """Keep the samples where every series is finite (a NaN makes uPlot draw nothing); None if < 2 remain."""
+    ok = np.isfinite(t)
+    for y in ys:
+        ok &= np.isfinite(y)
+    if ok.sum() < 2:
+        return None
+    return (t[ok], *(y[ok] for y in ys))

@@ -122,7 +122,8 @@ class ScenePanel:
             receive_shadow=False, side="double")
         self._cyl: Cylinders | None = None
         # vehicle: node in body FRD coordinates
-        self.vehicle: viser.FrameHandle = sc.add_frame("/world/vehicle", show_axes=False, visible=False)
+        # drawn at twice its size so it stays visible from the ship's distance
+        self.vehicle: viser.FrameHandle = sc.add_frame("/world/vehicle", show_axes=False, visible=False, scale=2.0)
         self._build_vehicle()
         self.vehicle_label: viser.LabelHandle = sc.add_label(
             "/world/vehicle_label", "vehicle", position=(0.0, 0.0, 0.0), anchor="bottom-center",
@@ -220,6 +221,8 @@ class ScenePanel:
                 self.deck.radius = inp.deck_radius_m
             if self.follow_ship:
                 self.world.position = (-pos[0], -pos[1], 0.0)
+            if self.image is None:  # the grid travels with the ship in whole sections (stays on the origin's lattice)
+                self.grid.position = (round(pos[0] / 10.0) * 10.0, round(pos[1] / 10.0) * 10.0, -0.02)
             self._trail_dirty |= self.deck_trail.add(now, d.north_m, d.east_m, d.down_m)
         self.ship.visible = self.cyl_frame.visible = d is not None
         if v is not None:

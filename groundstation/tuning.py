@@ -19,6 +19,11 @@ from deckland.shared.messages import ParamDefinition, ParamState, ParamUpdateRes
 
 Value = float | int | bool | str
 
+#: tuning forms open at start (the gains a crew tunes in flight); others start collapsed
+EXPANDED = {"controller"}
+#: forms order in the tab: what is tuned most first
+SERVICE_ORDER = {"controller": 10.0, "fsm": 20.0, "sim": 30.0, "platform-estimator": 40.0, "groundstation": 90.0}
+
 
 def _fmt(v: Any) -> str:
     return f"{v:.6g}" if isinstance(v, float) else str(v)
@@ -63,7 +68,8 @@ class ServiceTuning:
         self.revision = state.revision
         self.inputs: dict[str, Any] = {}
         self.folder: viser.GuiFolderHandle = gui.add_folder(
-            f"{self.service} ({self.scope})", expand_by_default=self.service != "groundstation")
+            f"{self.service} ({self.scope})", expand_by_default=self.service in EXPANDED,
+            order=SERVICE_ORDER.get(self.service, 50.0))
         with self.folder:
             for d in state.definitions:
                 self.inputs[d.name] = self._add_input(gui, d, state.values.get(d.name, d.default))

@@ -135,3 +135,12 @@ def test_trail_drops_old_points_and_decimates():
         tr.add(float(k), 0.1 * k, 0.0, 0.0)
     assert all(p[0] >= 19.0 for p in tr.points)
     assert tr.segments_ned().shape[1:] == (2, 3)
+
+
+def test_plot_rows_drop_nan_samples():
+    from deckland.groundstation.plots import finite_rows
+
+    t = np.array([0.0, 1.0, 2.0, 3.0])
+    out = finite_rows(t, np.array([1.0, np.nan, 3.0, 4.0]), np.array([1.0, 2.0, np.nan, 4.0]))
+    assert out is not None and out[0].tolist() == [0.0, 3.0]
+    assert finite_rows(t, np.full(4, np.nan)) is None
