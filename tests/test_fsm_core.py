@@ -446,6 +446,8 @@ def test_land_flag_off_returns_to_hover_from_descent_and_final():
         r.run(0.2)
         assert r.state() == State.HOVER and not r.fsm.land_requested, stop_in
         assert r.results[-1].command == "hold" and r.results[-1].accepted
+        # low down, HOVER tracks the raw deck until it is back above the small cylinder's top
+        assert r.out.state.use_filtered_deck == (r.w.height() >= r.p.small_cylinder_top_m)
         r.run(1.0)
         assert r.out.state.descent_rate_mps == pytest.approx(-r.p.climb_rate_mps)
 

@@ -8,6 +8,7 @@ TAKEOFF    the autopilot takes off: set_mode GUIDED, arm, takeoff ``takeoff_alt_
            CommandResult (refused / no answer -> IDLE, disarm if armed, the reason reported). Not engaged (ArduPilot
            flies the takeoff). Once ``takeoff_handover_m`` above the deck -> HOVER.
 HOVER [1]  engaged, filtered deck, reference ramps to ``hover_height_m``. Land flag set -> DESCENT.
+           (HOVER, ABORT and FAILSAFE use the raw deck while below the small cylinder's top.)
 DESCENT[2] reference lowered at ``descent_rate_mps`` down to the small cylinder's top (never below it in DESCENT),
            filtered deck. ``outside_large_timeout_s`` continuously outside the large cylinder -> go-around.
            ``inside_large_required_s`` continuously inside, at the small cylinder's top and inside its radius -> FINAL.
@@ -18,8 +19,7 @@ TOUCHDOWN  [4] raw deck, ``touchdown`` set: the reference falls at ``touchdown_d
            Contact -> disarm (force_disarm if refused) -> LANDED. Before contact: stale/unfixed data, leaving the deck
            radius, a hold/abort command or the timeout -> ABORT (climb). There *is* a way back (fix of "no way back").
 LANDED     on the deck after a landing, disarmed. Not engaged. ``takeoff`` allowed again.
-ABORT      go-around: climb at ``climb_rate_mps`` to the hover height (raw deck while below the small cylinder's
-           top), then HOVER (or FAILSAFE if data is unhealthy). If the land flag is still set, HOVER descends again.
+ABORT      go-around: climb at ``climb_rate_mps`` to the hover height, then HOVER (or FAILSAFE if data is unhealthy). If the land flag is still set, HOVER descends again.
 FAILSAFE   stale deck/vehicle data, RTK fix worse than ``min_fix``, lost autopilot link or autopilot not GUIDED:
            never descend; reference = at least the small cylinder's top (and at least the height on entry), held over
            the (predicted) deck. The land flag is cleared. Left only after everything has been healthy for
@@ -587,8 +587,12 @@ class LandingFsm:
 
         self._engaged = True
         self._touchdown = False
+        # HOVER, ABORT and FAILSAFE track the wave-filtered deck only at or above the small cylinder's top: lower,
+        # the filter's lag (about 1.2 s) would let a rising deck close in on the vehicle
+        sh = g.safety_height_m
+        high = sh is None or sh >= p.small_cylinder_top_m
         if s == State.HOVER:
-            self._filtered = True
+            self._filtered = high
             self._ramp(p.hover_height_m, dt, p.descent_rate_mps, p.climb_rate_mps)
             if self.land_requested:
                 self._go(State.DESCENT, f"land requested (attempt {self.attempt}, retries {self.retries})", now)
@@ -667,8 +671,7 @@ class LandingFsm:
             return
 
         if s == State.ABORT:
-            sh = g.safety_height_m
-            self._filtered = sh is not None and sh >= p.small_cylinder_top_m
+            self._filtered = high
             self._ramp(p.hover_height_m, dt, p.descent_rate_mps, p.climb_rate_mps)
             done = sh is not None and sh >= p.hover_height_m - p.abort_height_tolerance_m
             if done or elapsed > p.abort_timeout_s:
@@ -680,7 +683,7 @@ class LandingFsm:
             return
 
         if s == State.FAILSAFE:
-            self._filtered = True
+            self._filtered = high
             self._ramp(self._target_m, dt, p.descent_rate_mps, p.climb_rate_mps)
             ok_s = self._timer("healthy", hl.flight_ok, dt)
             if hl.flight_ok and ok_s >= p.failsafe_recover_s:
