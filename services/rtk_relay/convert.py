@@ -112,9 +112,13 @@ class NedConverter:
                 n, e, d = self._to_ned((x - o[0], y - o[1], z - o[2]))
             else:
                 n, e, d = bn, be, -bu
-                frame = self.origin or self.enu_base
-                if frame is not None:
-                    lat, lon, h = frame.ned_to_llh(n, e, d)
+                if self.origin is not None:
+                    r, o = self._r, self._o_ecef  # NED -> ECEF with the transposed rotation
+                    lat, lon, h = ecef_to_llh(o[0] + r[0][0] * n + r[1][0] * e + r[2][0] * d,
+                                              o[1] + r[0][1] * n + r[1][1] * e + r[2][1] * d,
+                                              o[2] + r[0][2] * n + r[1][2] * e + r[2][2] * d)
+                elif self.enu_base is not None:
+                    lat, lon, h = self.enu_base.ned_to_llh(n, e, d)
                 else:  # no geodetic reference at all: NED is still right, lat/lon/height are unknown
                     lat = lon = h = 0.0
         else:

@@ -191,7 +191,7 @@ def run(ctx: ServiceContext) -> int:
             state["logged_rejects"] = total
 
     def tick(now: float) -> None:
-        deadline = time.monotonic() + period * 0.8
+        deadline = time.monotonic() + period * 0.95  # wait for data most of the period: low latency
         while True:
             remaining = deadline - time.monotonic()
             if remaining <= 0.0:
