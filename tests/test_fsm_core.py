@@ -231,13 +231,18 @@ def test_happy_path_idle_to_landed_on_a_heaving_deck():
     assert all(m.data_ok for m in r.msgs)
 
 
-def test_thesis_policy_also_lands_on_a_calm_deck():
-    r = Run(FsmParams(permission_policy="thesis"), heave_amp_m=0.0)
+def test_thesis_policy_also_lands_on_a_calm_deck_with_sim_time_from_zero():
+    r = Run(FsmParams(permission_policy="thesis"), heave_amp_m=0.0, t0=0.0)  # lockstep: simulated seconds
     r.to_hover()
     r.send("land")
     r.until(in_state(State.LANDED), 120, "LANDED")
     assert r.out.state.permission_policy == "thesis"
     assert r.path()[-3:] == ["FINAL", "TOUCHDOWN", "LANDED"]
+    hover = [m for m in r.msgs if m.state == "HOVER"]
+    assert hover[-1].time_in_state_s > 5.0
+    idle = LandingFsm(FsmParams())
+    idle.step(FsmInputs(), 0.0)
+    assert idle.step(FsmInputs(), 1.5).state.time_in_state_s == pytest.approx(1.5)
 
 
 def test_force_disarm_when_a_normal_disarm_is_refused():

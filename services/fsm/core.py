@@ -712,7 +712,8 @@ class LandingFsm:
             p.small_cylinder_bottom_m - tol <= h <= p.small_cylinder_top_m + tol)
         return FsmState(
             stamp_s=now, sample_time_s=inp.vehicle.sample_time_s if inp.vehicle is not None else now,
-            state=self.state.value, time_in_state_s=now - (self._entered_s or now),
+            state=self.state.value,
+            time_in_state_s=now - (self._entered_s if self._entered_s is not None else now),
             land_requested=self.land_requested, land_permission=self.permission,
             permission_policy=self.policy.name, retries=self.retries, attempt=self.attempt, reason=self.reason,
             data_ok=self.health.data_ok, engaged=self._engaged, height_ref_m=self._ref_m,
