@@ -360,3 +360,45 @@ def test_options_and_params_from_the_config_file(procs, zenoh_router, zsession, 
     finally:
         sub.undeclare()
         col.close()
+
+
+@pytest.mark.process
+@needs_ref
+def test_health_thresholds_are_live_params(procs, zenoh_router, zsession):
+    from deckland.shared.codec import encode
+    from deckland.shared.messages import ParamUpdate, ParamUpdateResult
+
+    lines = [ln for ln in (RTK / "rnx2rtkp/jd_single_llh_vel.pos").read_bytes().splitlines(keepends=True)
+             if not ln.startswith(b"%")]
+    port = free_port()
+    col = Collector(zsession, "single")
+    results: list[ParamUpdateResult] = []
+    sub = zsession.declare_subscriber(keys.params_result("single", "rtk-relay"),
+                                      lambda s: results.append(decode(s.payload.to_bytes(), ParamUpdateResult)))
+    srv = LineServer(port, lines[:30], rate_hz=6.0)
+    try:
+        relay(procs, zenoh_router, "--rover", "single", "--source", f"tcpcli://127.0.0.1:{port}", "--format", "llh",
+              "--origin", ORIGIN, "--param", "stale_after_s=1.5")
+        wait_for(lambda: len(col.sols) >= 3, 10, what="single-point solutions")
+        h = wait_for(lambda: col.last_health() if col.last_health().counters.get("epochs", 0) >= 3 else None, 5,
+                     what="health")
+        assert h.status == "degraded" and "single worse than float" in h.detail  # default min_fix = float
+        pub = zsession.declare_publisher(keys.params_set("single", "rtk-relay"))
+        now = time.time()
+        pub.put(encode(ParamUpdate(stamp_s=now, sample_time_s=now, id="t1", values={"min_fix": "single"})))
+        wait_for(lambda: results, 5, what="param result")
+        assert results[-1].accepted and results[-1].id == "t1"
+        wait_for(lambda: col.last_health().status == "ok", 5, what="ok with min_fix=single")
+        pub.put(encode(ParamUpdate(stamp_s=now, sample_time_s=now, id="t2", values={"min_fix": "best"})))
+        wait_for(lambda: len(results) >= 2, 5, what="second param result")
+        assert not results[-1].accepted and "min_fix" in results[-1].errors
+        # the server stays connected but sends nothing more: stale after stale_after_s
+        wait_for(lambda: len(col.sols) >= 30, 15, what="all 30 lines")
+        h = wait_for(lambda: col.last_health() if "no solution" in col.last_health().detail else None, 5,
+                     what="stale status")
+        assert h.status == "degraded" and h.counters["connected"] == 1
+        pub.undeclare()
+    finally:
+        sub.undeclare()
+        srv.kill()
+        col.close()
