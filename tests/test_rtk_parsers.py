@@ -266,6 +266,9 @@ def test_line_endings_splits_and_separator_do_not_change_the_result():
     assert [ned(s) for s in parse_bytes(sep2, "llh", separator=";")] == ref_llh
     core = RelayCore(RelayConfig(rover="r", source_format="llh", origin=JD_BASE))
     assert core.feed(sep, 0.0) == [] and core.counters.lines_rejected == 62  # separator not configured
+    tabs = b"".join(b"\t".join(ln.split()) + b"\n" for ln in data.splitlines())
+    assert [ned(s) for s in parse_bytes(tabs, "llh")] == ref_llh
+    assert [ned(s) for s in parse_bytes(tabs, "llh", separator="\t")] == ref_llh
 
 
 def parse_bytes(data: bytes, fmt: str, **kw):

@@ -176,7 +176,7 @@ class RelayCore:
         if not line:
             c.lines_ignored += 1
             return None
-        if not line.isprintable():
+        if not line.isprintable() and not line.replace("\t", " ").isprintable():
             self._reject("not_ascii", "control characters", line)
             return None
         try:

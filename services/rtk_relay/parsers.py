@@ -442,7 +442,9 @@ def parse_nmea(line: str) -> Gga | Rmc | None:
             raise LineError("bad_quality", f"GGA quality {qual}")
         lat = _nmea_latlon(f[2], f[3], True)
         lon = _nmea_latlon(f[4], f[5], False)
-        alt = _num(f[9]) if f[9] else 0.0
+        if not f[9]:
+            raise LineError("nmea_malformed", "GGA without altitude")
+        alt = _num(f[9])
         sep = _num(f[11]) if f[11] else 0.0
         ns = _int(f[7]) if f[7] else 0
         age = _num(f[13]) if f[13] else 0.0
