@@ -140,8 +140,9 @@ class MavlinkLink:
         if self.kind == "udp":
             return mavutil.mavlink_connection(self.url, source_system=self.source_system,
                                               source_component=self.source_component)
-        return mavutil.mavlink_connection(self.url, baud=self.baud, source_system=self.source_system,
-                                          source_component=self.source_component, autoreconnect=False)
+        # mavserial directly: mavlink_connection() would take a path with ':' (/dev/serial/by-path/...) for UDP
+        return mavutil.mavserial(self.url, baud=self.baud, source_system=self.source_system,
+                                 source_component=self.source_component, autoreconnect=False)
 
     def _close(self) -> None:
         with self._lock:
