@@ -74,6 +74,9 @@ YAW_SLEW_RADPS = math.radians(60.0)
 LAND_DETECTOR_TRIGGER_S = 1.0
 LAND_SPOOL_DOWN_S = 1.05
 BRAKE_DECEL_MPS2 = 7.5
+_TWO_PI = 2.0 * math.pi
+_INV_INPUT_TC = 1.0 / 0.15  # ATC_INPUT_TC
+_ATT_ACCEL_MAX = (math.radians(1100.0), math.radians(1100.0), math.radians(270.0))  # ATC_ACCEL_R/P/Y_MAX
 ACCZ_KP = 1.8
 ACCZ_KI = 3.6
 
@@ -229,6 +232,8 @@ class ArduCopterModel:
         self._thrust_cmd = 0.0
         self._ia = 0.0
         self._ad_meas: float | None = None
+        self._rate_k_dt = -1.0
+        self._rate_k = 0.0
 
     # ======================================================================================== MAVLink-facing API
     def set_params(self, params: SimParams) -> None:
@@ -659,19 +664,18 @@ class ArduCopterModel:
 
     def _attitude(self, dt: float, roll_c: float, pitch_c: float, yaw_c: float, thrust: float) -> None:
         """Input shaping (ATC_INPUT_TC, accel limits) -> angle P 4.5 -> first-order rate loop -> torques."""
-        tc = 0.15
-        amax = (math.radians(1100.0), math.radians(1100.0), math.radians(270.0))
-        cmds = (roll_c, pitch_c, yaw_c)
         att, rate = self._att, self._att_rate
-        for i in range(3):
-            err = cmds[i] - att[i]
+        for i, cmd in ((0, roll_c), (1, pitch_c), (2, yaw_c)):
+            err = cmd - att[i]
             if i == 2:
-                err = _wrap_pi(err)
-            desired = sqrt_controller(err, 1.0 / tc, amax[i], dt)
-            lim = amax[i] * dt
-            rate[i] += max(-lim, min(lim, desired - rate[i]))
+                err = (err + math.pi) % _TWO_PI - math.pi
+            amax = _ATT_ACCEL_MAX[i]
+            desired = sqrt_controller(err, _INV_INPUT_TC, amax, dt)
+            lim = amax * dt
+            d = desired - rate[i]
+            rate[i] += lim if d > lim else (-lim if d < -lim else d)
             att[i] += rate[i] * dt
-        att[2] = _wrap_pi(att[2])
+        att[2] = (att[2] + math.pi) % _TWO_PI - math.pi
         # Euler-rate targets with the angle P correction, converted to body rates (eq 3.8)
         kp = 4.5
         fd = rate[0] + kp * (att[0] - self.roll)
@@ -683,7 +687,10 @@ class ArduCopterModel:
         q_c = cf * td + sf * ct * yd
         r_c = -sf * td + cf * ct * yd
         jx, jy, jz = self.inertia
-        k = (1.0 - math.exp(-self.rate_bw * dt)) / dt
+        if dt != self._rate_k_dt:
+            self._rate_k_dt = dt
+            self._rate_k = (1.0 - math.exp(-self.rate_bw * dt)) / dt
+        k = self._rate_k
         pr, qr, rr = self.pr, self.qr, self.rr
         c = self.commands
         c.thrust_n = thrust

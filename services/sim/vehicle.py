@@ -98,7 +98,6 @@ class RigidBody:
     def allocate(self, thrust_n: float, tx: float, ty: float, tz: float, dt: float = 0.0) -> None:
         """Wanted thrust/torques -> rotor speeds^2 (pseudo-inverse, clipped; first-order motor lag over dt, exact)
         -> actual thrust/torques."""
-        mi = self._minv
         wmax = self.w2_max
         if dt != self._alpha_key:
             self._alpha_key = dt
@@ -106,18 +105,19 @@ class RigidBody:
         al = self._alpha
         old = self.omega2
         w2 = []
-        for i, row in enumerate(mi):
+        for i, row in enumerate(self._minv):
             v = row[0] * thrust_n + row[1] * tx + row[2] * ty + row[3] * tz
             v = 0.0 if v < 0.0 else (wmax if v > wmax else v)
-            w2.append(old[i] + al * (v - old[i]))
-        m = self._m
+            o = old[i]
+            w2.append(o + al * (v - o))
         self.omega2 = w2
-        self.thrust_n = sum(w2) * self.b
-        r1, r2, r3 = m[1], m[2], m[3]
+        w0, w1, w2_, w3, w4, w5 = w2
+        self.thrust_n = (w0 + w1 + w2_ + w3 + w4 + w5) * self.b
+        r1, r2, r3 = self._m[1], self._m[2], self._m[3]
         self.tau = (
-            sum(r1[i] * w2[i] for i in range(6)),
-            sum(r2[i] * w2[i] for i in range(6)),
-            sum(r3[i] * w2[i] for i in range(6)),
+            r1[0] * w0 + r1[1] * w1 + r1[2] * w2_ + r1[3] * w3 + r1[4] * w4 + r1[5] * w5,
+            r2[0] * w0 + r2[1] * w1 + r2[2] * w2_ + r2[3] * w3 + r2[4] * w4 + r2[5] * w5,
+            r3[0] * w0 + r3[1] * w1 + r3[2] * w2_ + r3[3] * w3 + r3[4] * w4 + r3[5] * w5,
         )
 
     def drag_force(self, wind_ned: tuple[float, float, float]) -> tuple[float, float, float]:

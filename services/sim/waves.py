@@ -94,6 +94,11 @@ class Sea:
         # value = sum Re(C e^{j theta}) = sum Cr cos(theta) - Ci sin(theta); d theta/dt = encounter frequency
         self._m_re = np.vstack([h.real, r.real, p.real])
         self._m_im = np.vstack([h.imag, r.imag, p.imag])
+        self._mc = self._m_re + 1j * self._m_im
+        self.max_elevation_m = float(np.sum(np.abs(self.amp)))
+        self._track_key: tuple | None = None
+        self._z: np.ndarray | None = None
+        self._calls = 0
 
     def _components(self, hs_m: float) -> tuple[np.ndarray, np.ndarray]:
         wp = pm_peak_frequency(hs_m)
@@ -114,6 +119,34 @@ class Sea:
         """Sea surface elevation above mean sea level (up positive) at a point."""
         th = self.w * t - self._kn * north - self._ke * east + self._phi
         return float(np.dot(self.amp, np.cos(th)))
+
+    def deck_step(self, t: float, north: float, east: float, heading_rad: float, vn: float, ve: float, dt: float
+                  ) -> tuple[float, float, float, float, float, float]:
+        """Same as :meth:`deck` for a ship advancing by ``dt`` per call (the World's fast path): the component phasors
+        are rotated by the encounter frequency times dt, and re-synchronised with the exact phase every 200 calls."""
+        if self.hs_m <= 0.0:
+            return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        key = (vn, ve, dt)
+        self._calls += 1
+        if self._z is None or self._calls >= 200:
+            self._calls = 0
+            self._z = np.exp(1j * (self.w * t - self._kn * north - self._ke * east + self._phi))
+            self._track_key = None
+        else:
+            if key != self._track_key:
+                self._we_dt = (self.w - self._kn * vn - self._ke * ve) * dt
+            self._z = self._z * self._rot if key == self._track_key else self._z * np.exp(1j * self._we_dt)
+        if key != self._track_key:
+            self._track_key = key
+            we = self.w - self._kn * vn - self._ke * ve
+            self._rot = np.exp(1j * we * dt)
+            self._jwe = 1j * we
+        z = self._z
+        heave, rslope, pslope = (self._mc @ z).real.tolist()
+        hr, rrate, prate = (self._mc @ (self._jwe * z)).real.tolist()
+        beta = math.atan2(self._de, self._dn) - heading_rad
+        cb, sb = math.cos(beta), math.sin(beta)
+        return heave, hr, -sb * rslope, cb * pslope, -sb * rrate, cb * prate
 
     def deck(self, t: float, north: float, east: float, heading_rad: float, vn: float = 0.0, ve: float = 0.0
              ) -> tuple[float, float, float, float, float, float]:

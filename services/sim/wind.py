@@ -134,6 +134,8 @@ class Wind:
         self._v = _SecondOrder(1.0)
         self._w = _SecondOrder(1.0)
         self._airspeed = min_airspeed_mps
+        self._v_bw = 0.0
+        self._since_bw = 0.0
         self.configure(speed_mps, from_deg, gusts, turbulence, min_airspeed_mps)
         self._reset_gusts()
 
@@ -147,6 +149,7 @@ class Wind:
         axis = math.radians(from_deg) + math.pi
         self._cu, self._su = math.cos(axis), math.sin(axis)
         self._airspeed = max(self._airspeed, min_airspeed_mps)
+        self._v_bw = 0.0
         self.velocity = self._compose()
 
     def _reset_gusts(self) -> None:
@@ -183,13 +186,19 @@ class Wind:
             rel = math.sqrt(rn * rn + re * re + rd * rd)
             k = dt / (self.speed_filter_s + dt)
             self._airspeed += k * (rel - self._airspeed)
-            v = max(self._airspeed, self.min_airspeed_mps)
-            # quantise the bandwidth speed (1 %) so the discretisation is recomputed rarely
-            v = math.exp(round(math.log(v) * 100.0) / 100.0)
+            self._since_bw += dt
+            if self._v_bw <= 0.0 or self._since_bw >= 0.5:
+                # the bandwidth speed, quantised (1 %) and refreshed twice a second: discretisations are recomputed
+                # rarely
+                self._since_bw = 0.0
+                v = max(self._airspeed, self.min_airspeed_mps)
+                self._v_bw = math.exp(round(math.log(v) * 100.0) / 100.0)
+            v = self._v_bw
             r = self._randn
             gu = self._u.step(v / L_U_M, dt, r())
             gv = self._v.step(v / L_V_M, dt, r(), r())
             gw = self._w.step(v / L_W_M, dt, r(), r())
             self.gust_uvw = (gu, gv, gw)
-        self.velocity = self._compose()
+            mn, me, md = self.mean
+            self.velocity = (mn + gu * self._cu - gv * self._su, me + gu * self._su + gv * self._cu, md + gw)
         return self.velocity

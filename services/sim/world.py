@@ -159,15 +159,20 @@ class World:
                             params.gust_min_airspeed_mps)
         if params.sea_state != old.sea_state or params.wave_from_deg != old.wave_from_deg:
             self.sea.set_sea_state(params.sea_state, params.wave_from_deg)
+            self._update_deck()
         self.ship.configure(params.ship_speed_mps, params.route, params.turn_period_s, params.turn_angle_deg,
                             params.turn_rate_deg_s)
         self.autopilot.set_params(params)
 
     # ================================================================================================ deck
-    def _update_deck(self) -> None:
+    def _update_deck(self, dt: float = 0.0) -> None:
         s = self.ship
         vn, ve = s.vn_mps, s.ve_mps
-        heave, heave_rate, roll, pitch, _, _ = self.sea.deck(self.t_s, s.north_m, s.east_m, s.heading_rad, vn, ve)
+        if dt > 0.0:
+            heave, heave_rate, roll, pitch, _, _ = self.sea.deck_step(self.t_s, s.north_m, s.east_m, s.heading_rad,
+                                                                      vn, ve, dt)
+        else:
+            heave, heave_rate, roll, pitch, _, _ = self.sea.deck(self.t_s, s.north_m, s.east_m, s.heading_rad, vn, ve)
         down = self.msl_down_m - self.params.deck_height_m - heave
         self._deck = (s.north_m, s.east_m, down, vn, ve, -heave_rate, roll, pitch, heave)
 
@@ -216,7 +221,7 @@ class World:
         self.ship.step(dt_s)
         self.t_s += dt_s
         self.steps += 1
-        self._update_deck()
+        self._update_deck(dt_s)
         wind = self.wind.step(dt_s, (b.vn, b.ve, b.vd))
         if self.in_sea:
             b.vn = b.ve = b.vd = 0.0
@@ -261,6 +266,8 @@ class World:
             w = self.ship.yaw_rate_radps
             svn, sve, svd = dvn - w * (fe - de), dve + w * (fn - dn), dvd
         else:
+            if fd < self.msl_down_m - self.sea.max_elevation_m:
+                return  # above the highest possible crest
             surf = self.msl_down_m - self.sea.surface(self.t_s, fn, fe)
             if fd < surf:
                 return
