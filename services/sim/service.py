@@ -450,7 +450,11 @@ def run(ctx: ServiceContext) -> int:
                    gnss_ports={"vehicle": opts["gnss_vehicle_port"], "platform": opts["gnss_platform_port"]},
                    rate_hz=opts["rate_hz"], speed=opts["speed"], seed=opts["seed"], log=log)
     loop.open()  # ValueError (port taken) -> `deckland run` reports it and exits 2
-    svc = Service(ctx, params=params)
+    try:
+        svc = Service(ctx, params=params)
+    except BaseException:
+        loop.close()
+        raise
     svc.on_params(loop.set_params)
     truth_pub = svc.publisher(keys.sim_truth())
     contact_pub = svc.publisher(keys.sim_contact())
@@ -483,8 +487,12 @@ def run(ctx: ServiceContext) -> int:
         elif not thread.is_alive():
             svc.stop()
         else:
-            snap = loop.latest
-            svc.set_status("ok", f"t={snap.sim_time_s:.1f} s rtf={loop.rtf:.2f} overruns={loop.counters['overruns']}")
+            if 0.0 < loop.rtf < 0.9 * opts["speed"]:  # stable text: set_status logs every change
+                svc.set_status("degraded", f"simulation slower than x{opts['speed']:g} real time "
+                                           "(see counters overruns, resyncs)")
+            else:
+                svc.set_status("ok", f"t={loop.latest.sim_time_s:.1f} s rtf={loop.rtf:.2f} "
+                                     f"overruns={loop.counters['overruns']} resyncs={loop.counters['resyncs']}")
 
     thread.start()
     try:
