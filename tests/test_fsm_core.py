@@ -156,8 +156,12 @@ class Run:
         self.queue: list[OperatorCommand] = []
         self.out = self.fsm.step(self.w.inputs(), self.w.t)
 
-    def send(self, name: str) -> None:
-        self.queue.append(cmd(name, len(self.results) + len(self.queue)))
+    def send(self, name: str, cid: str | None = None) -> None:
+        self.n_sent = getattr(self, "n_sent", 0) + 1
+        c = cmd(name, self.n_sent)
+        if cid is not None:
+            c = OperatorCommand(stamp_s=0.0, sample_time_s=0.0, id=cid, command=name, source="test")
+        self.queue.append(c)
 
     def tick(self) -> None:
         inp = self.w.inputs(self.queue)
@@ -369,6 +373,34 @@ def test_descent_outside_large_cylinder_goes_around_and_defect_a_is_bounded():
     r.send("land")
     r.run(0.2)
     assert r.out.state.attempt == 2 and r.out.state.retries == 0 and r.state() == State.DESCENT
+
+
+def test_repeated_land_during_a_go_around_does_not_reset_the_retries():
+    r = Run(FsmParams(max_retries=1))
+    r.to_hover()
+    r.w.error_m = 4.0
+    r.send("land")
+    r.until(in_state(State.ABORT), 10, "first go-around")
+    for _ in range(3):
+        r.send("land")  # a UI resending land (new ids) during the climb
+        r.tick()
+    assert all(x.accepted and "already landing" in x.reason for x in r.results[-3:])
+    r.until(lambda r: not r.fsm.land_requested, 60, "giving up")
+    assert r.path().count("ABORT") == 1 and r.out.state.attempt == 1 and "gave up after 1" in r.fsm.reason
+
+
+def test_a_resent_command_id_is_answered_again_not_executed_twice():
+    r = Run()
+    r.to_hover()
+    r.send("land", cid="L1")
+    r.tick()
+    r.send("hold", cid="H1")
+    r.tick()
+    assert r.state() == State.HOVER and not r.fsm.land_requested
+    r.send("land", cid="L1")  # the same land again (a retransmission): must not restart the landing
+    r.tick()
+    assert r.state() == State.HOVER and not r.fsm.land_requested and r.out.state.attempt == 1
+    assert [x.id for x in r.results[-3:]] == ["L1", "H1", "L1"] and r.results[-1] == r.results[-3]
 
 
 def test_go_around_climbs_back_to_hover_then_descends_again():

@@ -51,7 +51,9 @@ Operator commands (each answered by a CommandResult, service "fsm"):
 - ``takeoff``: IDLE/LANDED with healthy data and autopilot link; answered when the autopilot accepted the takeoff
   (or refused a step). ``land``: sets the land flag in HOVER; accepted and queued in TAKEOFF and ABORT (descends once
   in HOVER); a no-op in DESCENT/FINAL/TOUCHDOWN; refused on the ground, in FAILSAFE or with unhealthy data.
-  A new land command starts a new attempt (``attempt`` + 1, ``retries`` = 0).
+  A land command while the flag is already set (or while landing) is a no-op: only a land after the flag was
+  cleared starts a new attempt (``attempt`` + 1, ``retries`` = 0). A command whose id was seen before is not
+  executed again; its answer is repeated.
 - ``abort``: accepted whenever airborne: ABORT, land flag cleared (not counted as a retry). During TAKEOFF before
   liftoff it cancels the takeoff (IDLE, disarm). ``hold``: clears the land flag (DESCENT/FINAL -> HOVER, TOUCHDOWN ->
   ABORT). ``disarm``: only in IDLE/LANDED, or in TAKEOFF while the autopilot reports on_ground; answered with the
@@ -196,6 +198,7 @@ class LandingFsm:
         self._target_m = 0.0  # FAILSAFE hold height (set on entry)
         self._cmd_seq = 0
         self._pending: dict[str, _Pending] = {}
+        self._seen: dict[str, CommandResult | None] = {}  # operator command id -> its answer (None: pending)
         self._takeoff_steps: list[AutopilotCommand] = []
         self._takeoff_op = ""  # operator command id answered when the takeoff is accepted
         self._takeoff_accepted = False
@@ -282,9 +285,10 @@ class LandingFsm:
         return cmd
 
     def _answer(self, op_id: str, command: str, accepted: bool, reason: str, now: float) -> None:
-        self._out_results.append(CommandResult(stamp_s=now, sample_time_s=now, id=op_id, command=command,
-                                               accepted=accepted, service=SERVICE, result=0 if accepted else 4,
-                                               reason=reason))
+        res = CommandResult(stamp_s=now, sample_time_s=now, id=op_id, command=command, accepted=accepted,
+                            service=SERVICE, result=0 if accepted else 4, reason=reason)
+        self._seen[op_id] = res
+        self._out_results.append(res)
 
     # ------------------------------------------------------------------ perception
     def _assess(self, inp: FsmInputs, now: float) -> None:
@@ -448,8 +452,9 @@ class LandingFsm:
                 return answer(False, f"on the ground ({s.value}): take off first")
             if s == State.FAILSAFE:
                 return answer(False, f"FAILSAFE ({hl.why()}): land again once in HOVER")
-            if s in (State.DESCENT, State.FINAL, State.TOUCHDOWN):
-                return answer(True, f"already landing ({s.value})")
+            if s in (State.DESCENT, State.FINAL, State.TOUCHDOWN) or self.land_requested:
+                # not a new attempt: a repeated land must not reset the go-around count (fix (a))
+                return answer(True, f"already landing ({s.value}, attempt {self.attempt}, retries {self.retries})")
             if not hl.data_ok:
                 return answer(False, f"unhealthy: {hl.why()}")
             self.land_requested = True
@@ -507,6 +512,15 @@ class LandingFsm:
         self._assess(inputs, now)
         self._handle_results(inputs, now)
         for cmd in inputs.commands:
+            if cmd.id in self._seen:
+                # a resent command (same id) is not executed twice: answered again, or later if still pending
+                prev = self._seen[cmd.id]
+                if prev is not None:
+                    self._out_results.append(prev)
+                continue
+            self._seen[cmd.id] = None
+            while len(self._seen) > 200:
+                self._seen.pop(next(iter(self._seen)))
             self._handle_command(cmd, now)
         deck_fresh = inputs.deck if self.health.deck_ok else None
         policy_ok = self.policy.step(deck_fresh, now)
