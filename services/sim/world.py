@@ -148,6 +148,8 @@ class World:
         self._used_mah = 0.0
         self._current_a = 0.0
         self.steps = 0
+        self._llh_cache_key: tuple | None = None
+        self._llh_cache: tuple = ()
 
     # ================================================================================================ params
     def set_params(self, params: SimParams) -> None:
@@ -332,8 +334,10 @@ class World:
         fr = self.frame
         lat, lon, hgt = fr.ned_to_llh(b.n, b.e, b.d_)
         hn, he, hd = ap.home_ned
-        hlat, hlon, hh = fr.ned_to_llh(hn + o[0], he + o[1], hd + o[2])
-        olat, olon, oh = fr.ned_to_llh(*o)
+        if self._llh_cache_key != ap.home_ned:
+            self._llh_cache_key = ap.home_ned
+            self._llh_cache = (fr.ned_to_llh(hn + o[0], he + o[1], hd + o[2]), fr.ned_to_llh(*o))
+        (hlat, hlon, hh), (olat, olon, oh) = self._llh_cache
         msl = self.params.mean_sea_level_height_m
         volt, cur, pct = self.battery()
         heading = math.degrees(b.yaw) % 360.0
