@@ -105,6 +105,7 @@ class Launcher:
                           ("--ship-speed", a.ship_speed), ("--route", a.route)):
             if val is not None:
                 sim_flags += [flag, str(val)]
+        sim_flags += ["--param", f"gusts={'true' if a.gusts else 'false'}", "--param", f"turbulence={a.turbulence}"]
         plan = [
             Child("router", [*run, "router", "--listen", router_ep, "--log-level", a.log_level]),
             Child("sim", [*run, "sim", *common, *sim_flags]),
@@ -385,6 +386,9 @@ class Mission:
                 "time_to_land_s": round(c.sim_time_s - land_t, 3) if (c and land_t is not None) else None,
                 "wind_mps": a.wind,
                 "wind_dir_deg": a.wind_dir,
+                "gusts": a.gusts,
+                "ship_speed_mps": a.ship_speed,
+                "route": a.route,
                 "sea_state": a.sea_state,
                 "seed": a.seed,
                 "retries": f.retries if f else None,
@@ -412,6 +416,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ship-speed", type=float, default=3.0, help="ship speed, m/s (default 3, about 6 knots)")
     p.add_argument("--route", choices=["straight", "turning"], default="turning",
                    help="ship route (default turning: a turn about every 50 s, as in the thesis)")
+    p.add_argument("--gusts", action=argparse.BooleanOptionalAction, default=True,
+                   help="Dryden gusts on the mean wind (default on)")
+    p.add_argument("--turbulence", choices=["light", "moderate"], default="light", help="Dryden intensity")
     p.add_argument("--deck-radius", type=float, default=1.5, help="deck radius, m (reported)")
     p.add_argument("--hover-height", type=float, default=15.0, help="hover height above the deck, m")
     p.add_argument("--vehicle", default="hexa1", help="vehicle id")
