@@ -65,7 +65,7 @@ from .tuning import TuningPanel
 log = logging.getLogger("deckland.groundstation")
 
 HISTORY_RATE_HZ = 10.0
-LOOP_RATE_HZ = 30.0  # the UI thread wakes at this rate and refreshes at params.ui_rate_hz
+LOOP_RATE_HZ = 60.0  # the UI thread wakes at this rate and refreshes at params.ui_rate_hz
 
 
 class GroundStation:

@@ -6,7 +6,7 @@ from deckland.shared.params import Bool, Float, Int, Params
 
 
 class GroundstationParams(Params, kw_only=True):
-    ui_rate_hz: Float("Hz", 2.0, 30.0, "Refresh rate of the scene and the status panel") = 12.0
+    ui_rate_hz: Float("Hz", 2.0, 30.0, "Refresh rate of the scene and the status panel") = 15.0
     plot_rate_hz: Float("Hz", 0.5, 10.0, "Refresh rate of the live plots") = 2.0
     plot_window_s: Float("s", 10.0, 900.0, "Time span shown by the live plots") = 180.0
     stale_after_s: Float("s", 0.1, 30.0, "A topic older than this (by receive time) is shown as stale") = 1.5

@@ -82,8 +82,8 @@ class ScenePanel:
         self.params = params
         sc = server.scene
         sc.set_up_direction("+z")
-        server.initial_camera.position = (-28.0, -30.0, 24.0)
-        server.initial_camera.look_at = (0.0, 0.0, 4.0)
+        server.initial_camera.position = (-20.0, -22.0, 17.0)
+        server.initial_camera.look_at = (0.0, 0.0, 5.0)
         sc.add_light_hemisphere("/light_sky")
         # /world is shifted under the ship in follow-ship view; everything geographic lives beneath it
         self.world: viser.FrameHandle = sc.add_frame("/world", show_axes=False)
@@ -229,18 +229,18 @@ class ScenePanel:
             vpos = ned_to_scene(v.north_m, v.east_m, v.down_m)
             self.vehicle.position = vpos
             self.vehicle.wxyz = body_attitude_to_scene(v.roll_rad, v.pitch_rad, v.yaw_rad)
-            self.vehicle_label.position = (vpos[0], vpos[1], vpos[2] + 0.6)
+            self.vehicle_label.position = (vpos[0], vpos[1], vpos[2] + 1.2)
             self.vehicle_label.text = f"{vehicle_name} ({v.source})"
             self._trail_dirty |= self.vehicle_trail.add(now, v.north_m, v.east_m, v.down_m)
             if inp.vel_cmd_ned_mps is not None:
                 tip = np.add(vpos, ned_to_scene(*inp.vel_cmd_ned_mps))
                 self.vel_arrow.points = np.array([[vpos, tip]], np.float32)
             if inp.wind_ned_mps is not None:
-                base = np.add(vpos, (0.0, 0.0, 2.5))
+                base = np.add(vpos, (0.0, 0.0, 4.0))
                 tip = base + 0.5 * np.asarray(ned_to_scene(*inp.wind_ned_mps))
                 self.wind_arrow.points = np.array([[base, tip]], np.float32)
                 speed = math.hypot(inp.wind_ned_mps[0], inp.wind_ned_mps[1])
-                self.wind_label.position = tuple(tip + np.array([0.0, 0.0, 0.3]))
+                self.wind_label.position = tuple(base + np.array([0.0, 0.0, 0.5]))
                 self.wind_label.text = f"wind {speed:.1f} m/s"
         self.vehicle.visible = self.vehicle_label.visible = v is not None
         self.vel_arrow.visible = v is not None and inp.vel_cmd_ned_mps is not None
