@@ -455,3 +455,29 @@ def test_guided_landing_on_deck_then_auto_disarm():
     assert ap.land_complete and ap.armed and ap.landed_state() == A.MAV_LANDED_STATE_ON_GROUND
     _fly(w, 11.0)
     assert not ap.armed  # DISARM_DELAY 10 s
+
+
+def test_land_from_15_m_and_rtl():
+    """LAND: 1.5 m/s above LAND_ALT_LOW (SITL 1.54 m/s between 14 and 11 m), 0.5 m/s below, disarms on touchdown.
+    RTL (simplified): returns home at altitude and lands there."""
+    w = _flying_world(alt=15.0)
+    ap = w.autopilot
+    ap.set_mode(A.LAND)
+    alt, t = [], []
+    for _ in range(int(30.0 / 0.01)):
+        w.step(0.01)
+        alt.append(-w.snapshot().ap_down_m if len(alt) % 10 == 0 else alt[-1])
+        t.append(w.t_s)
+    alt_a, t_a = np.array(alt), np.array(t)
+    m = (alt_a < 14.0) & (alt_a > 11.0)
+    rate = (alt_a[m][0] - alt_a[m][-1]) / (t_a[m][-1] - t_a[m][0])
+    assert _within(rate, 1.54, 0.08), rate
+    assert not ap.armed and w.contact.outcome == "landed"
+    # RTL from 20 m east of home
+    w = _flying_world(alt=8.0, ship_deck_radius_m=100.0)
+    _fly(w, 10.0, (0.0, 2.0, 0.0))
+    assert w.snapshot().ap_east_m > 15.0
+    w.autopilot.set_mode(A.RTL)
+    _fly(w, 60.0)
+    s = w.snapshot()
+    assert math.hypot(s.ap_north_m, s.ap_east_m) < 0.5 and not w.autopilot.armed and w.on_deck

@@ -15,8 +15,10 @@ Reference: ``reference/ardupilot-sitl/README.md`` (ArduCopter V4.7.0-dev, hexa, 
   (WPNAV_SPEED_UP 2.5 m/s, accel 1 m/s^2) holding its horizontal position and heading.
 - SET_POSITION_TARGET_LOCAL_NED: obeyed only in GUIDED, only MAV_FRAME_LOCAL_NED (1), only velocity setpoints
   (position and acceleration ignored: type masks 3527 velocity, 2503 velocity + yaw, 1479 velocity + yaw rate, or any
-  mask with the same meaning). Everything else is ignored silently (counted in ``ignored_setpoints``), as ArduCopter
-  does (no ACK, no STATUSTEXT). Ignored while landed (a takeoff is needed to leave the ground); a velocity setpoint
+  mask with the same meaning). Everything else is ignored silently (counted in ``ignored_setpoints``; no ACK, no
+  STATUSTEXT, as ArduCopter does for what it does not support). Note: real ArduCopter also flies position and
+  acceleration targets and frames 7/8/9 (LOCAL_OFFSET_NED, BODY_NED, BODY_OFFSET_NED); deckland sends none of these,
+  so the emulation ignores them rather than half-supporting them. Ignored while landed (a takeoff is needed to leave the ground); a velocity setpoint
   during the takeoff climb takes over (velocity submode). Velocities are clipped to the limits of Table 6.7
   (``wpnav_speed_*``).
 - Yaw: ignored -> the nose turns toward the direction of travel when the ground speed exceeds 1 m/s (WP_YAW_BEHAVIOR 2,
