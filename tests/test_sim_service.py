@@ -18,6 +18,7 @@ from deckland.shared import keys
 from deckland.shared.codec import decode, encode
 from deckland.shared.messages import ContactEvent, ParamUpdate, ParamUpdateResult, SimTruth
 from deckland.shared.params import update
+from deckland.shared.timebase import gpst_to_unix
 from pymavlink import mavutil
 from test_sim_mavlink import FakeWorld
 
@@ -76,7 +77,7 @@ def test_sim_process_serves_truth_mavlink_gnss_and_stops_on_sigint(procs, zenoh_
         assert 16.0 < rate < 24.0, rate
         last = truths[-1][1]
         assert last.sea_state == 3 and not last.armed and last.deck_radius_m > 0
-        assert abs(last.sample_time_s - time.time()) < 2.0
+        assert abs(last.sample_time_s - time.time()) < 0.3, "simulated time on the wall clock (speed 1)"
         sim_dt = truths[-1][1].sim_time_s - truths[-21][1].sim_time_s
         assert sim_dt == pytest.approx(1.0, abs=0.06), "20 Hz of simulated time"
         # MAVLink
@@ -94,7 +95,10 @@ def test_sim_process_serves_truth_mavlink_gnss_and_stops_on_sigint(procs, zenoh_
         # GNSS, both rovers
         for port in (gv, gp):
             lines = _lines(port, 5)
+            received = time.time()
             assert len(lines) == 5 and all(len(ln.split()) == 24 for ln in lines), lines
+            week, tow = int(lines[-1].split()[0]), float(lines[-1].split()[1])
+            assert abs(gpst_to_unix(week, tow) - received) < 0.3, "GNSS epochs on the wall clock (GPST - 18 s)"
         # live parameters: the wind
         pub = zsession.declare_publisher(keys.params_set("sim", "sim"))
         now = time.time()
@@ -222,6 +226,24 @@ def test_loop_counts_overruns_and_resyncs():
     assert loop.counters["overruns"] > 50
     assert loop.counters["resyncs"] >= 1
     assert w.t_s < 1.0  # it could not keep up
+    # ... but its UNIX mapping stayed on the wall clock (speed 1): time was lost, not delayed
+    assert loop.unix0 + w.t_s == pytest.approx(time.time(), abs=0.3)
+
+
+def test_sim_clock_starts_when_the_loop_starts():
+    w = FakeWorld()
+    loop = _loop(w, rate_hz=100.0)
+    time.sleep(0.6)  # opening zenoh etc. between construction and run
+    th = threading.Thread(target=loop.run, daemon=True)
+    th.start()
+    try:
+        time.sleep(0.5)
+        snap, unix0 = loop.drain_truth()[-1]
+        assert unix0 + snap.sim_time_s == pytest.approx(time.time(), abs=0.1)
+    finally:
+        loop.stop()
+        th.join(5)
+        loop.close()
 
 
 def test_loop_applies_params_between_steps():

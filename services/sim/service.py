@@ -11,7 +11,8 @@ The physics runs at a fixed step (``--rate-hz``) paced to the wall clock times `
 also serves the sockets (select between steps, so commands are answered within a few ms). Simulated time maps to
 UNIX time as ``unix0 + sim_time_s`` (unix0 = wall clock at start): GNSS epochs (GPST = UNIX + 18 s) and every
 ``sample_time_s`` use that clock. A step that ends later than one period behind schedule is an overrun (counted);
-more than 0.25 s behind, the schedule is reset (counted as a resync: the simulation then lags the wall clock).
+more than 0.25 s behind, the schedule is reset (counted as a resync); at speed 1 unix0 then moves by the lag, so
+sample times stay on the wall clock (the simulation loses that time instead of running late).
 """
 
 from __future__ import annotations
@@ -254,7 +255,8 @@ class SimLoop:
         self.counters: collections.Counter[str] = collections.Counter()
         self.dt_s = 1.0 / rate_hz
         self.speed = speed
-        self.unix0 = time.time() if unix0 is None else unix0
+        self._unix0_fixed = unix0 is not None
+        self.unix0 = time.time() if unix0 is None else unix0  # reset when run() starts unless given
         self._clock = clock
         self.sel = selectors.DefaultSelector()
         self.mavlink = MavlinkServer(world.autopilot, host, mavlink_port, counters=self.counters,
@@ -304,8 +306,8 @@ class SimLoop:
         with self._lock:
             self._new_params = params
 
-    def drain_truth(self) -> list[Any]:
-        """Snapshots sampled at TRUTH_RATE_HZ of simulated time since the last call (thread-safe)."""
+    def drain_truth(self) -> list[tuple[Any, float]]:
+        """(snapshot, unix0) sampled at TRUTH_RATE_HZ of simulated time since the last call (thread-safe)."""
         out = []
         while True:
             try:
@@ -325,6 +327,8 @@ class SimLoop:
     def _run(self) -> None:
         wall_step = self.dt_s / self.speed
         t_next = self._clock()
+        if not self._unix0_fixed:  # simulated time 0 = now (opening sockets and zenoh took a while)
+            self.unix0 = time.time() - self.world.t_s
         rtf_wall0, rtf_sim0 = t_next, self.world.t_s
         while not self._stop.is_set():
             self._apply_params()
@@ -338,6 +342,10 @@ class SimLoop:
                 if lag > MAX_LAG_S:
                     self.counters["resyncs"] += 1
                     t_next = now
+                    if self.speed == 1.0 and not self._unix0_fixed:
+                        # keep the sample times on the wall clock: the skipped time is lost, not delayed
+                        self.unix0 += lag
+                        self._next_epoch.clear()
             if now - rtf_wall0 >= 2.0:
                 self.rtf = (self.world.t_s - rtf_sim0) / (now - rtf_wall0)
                 rtf_wall0, rtf_sim0 = now, self.world.t_s
@@ -384,7 +392,7 @@ class SimLoop:
         self.mavlink.update(snap)
         self._gnss(w.t_s)
         if w.t_s + 1e-9 >= self._truth_next_s:
-            self._truth.append(snap)
+            self._truth.append((snap, self.unix0))
             self._truth_next_s = max(self._truth_next_s + 1.0 / TRUTH_RATE_HZ, w.t_s)
         if self.contact is None and w.contact is not None:
             self.contact = w.contact
@@ -465,8 +473,8 @@ def run(ctx: ServiceContext) -> int:
              params.ship_speed_mps, params.route)
 
     def tick(now: float) -> None:
-        for snap in loop.drain_truth():
-            truth_pub.put(sim_truth(snap, loop.unix0, now))
+        for snap, unix0 in loop.drain_truth():
+            truth_pub.put(sim_truth(snap, unix0, now))
         if loop.contact is not None:
             if state["contact"] is None:
                 state["contact"] = contact_event(loop.contact, loop.unix0, now)
