@@ -79,6 +79,7 @@ BRAKE_DECEL_MPS2 = 7.5
 _TWO_PI = 2.0 * math.pi
 _INV_INPUT_TC = 1.0 / 0.15  # ATC_INPUT_TC
 _ATT_ACCEL_MAX = (math.radians(1100.0), math.radians(1100.0), math.radians(270.0))  # ATC_ACCEL_R/P/Y_MAX
+VELZ_FILT_HZ = 5.0  # PSC_VELZ_FLTE
 ACCZ_KP = 1.8
 ACCZ_KI = 3.6
 
@@ -236,6 +237,9 @@ class ArduCopterModel:
         self._ad_meas: float | None = None
         self._rate_k_dt = -1.0
         self._rate_k = 0.0
+        self._fz_dt = -1.0
+        self._fz_a = 1.0
+        self._evd_f = 0.0
 
     # ======================================================================================== MAVLink-facing API
     def set_params(self, params: SimParams) -> None:
@@ -399,6 +403,7 @@ class ArduCopterModel:
         self._ivn = self._ive = 0.0
         self._iz = 0.0
         self._ia = 0.0
+        self._evd_f = 0.0
         self._att = [self.roll, self.pitch, self.yaw]
         self._att_rate = [0.0, 0.0, 0.0]
         self._yaw_cmd = self.yaw
@@ -631,7 +636,12 @@ class ArduCopterModel:
         # vertical: position P + velocity P 5 + integrator (ArduPilot's accel-loop I: hover throttle learning)
         ez = z.pos - self.d
         vtd = z.vel + sqrt_controller(ez, 1.0, p.accel_z_mps2 * 2.5, dt)
-        evd = vtd - self.vd
+        # PSC_VELZ error filter (5 Hz), exact first order
+        if dt != self._fz_dt:
+            self._fz_dt = dt
+            self._fz_a = 1.0 - math.exp(-dt * 2.0 * math.pi * VELZ_FILT_HZ)
+        self._evd_f += self._fz_a * (vtd - self.vd - self._evd_f)
+        evd = self._evd_f
         ad = z.acc + 5.0 * evd + self._iz
         ad = max(-G * 2.0, min(G * 0.95, ad))
         self._iz += 1.0 * evd * dt
