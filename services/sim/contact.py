@@ -6,9 +6,10 @@ ship's heading; the landing circle has radius ``deck_radius_m``; the ship's deck
 centre of mass along the body z axis.
 
 Outcomes of the first contact after takeoff (:func:`classify`):
-- ``crashed``: vehicle tilt relative to the surface above ``crash_tilt_deg``, or closing speed / relative speed above
-  ``crash_speed_mps`` (checked first);
-- ``missed_deck``: contact outside the landing circle (on the ship's deck structure or in the sea);
+- ``missed_deck``: any contact with the sea (whatever the speed);
+- ``crashed``: on the ship, vehicle tilt relative to the deck above ``crash_tilt_deg``, or closing speed above
+  ``crash_speed_mps`` (or relative speed above twice it);
+- ``missed_deck``: on the ship's deck structure outside the landing circle;
 - ``hard_landing``: inside the circle, closing speed at or above ``landed_speed_limit_mps``;
 - ``landed``: inside the circle, closing speed below the limit.
 """
@@ -51,13 +52,14 @@ def classify(s: ContactState, t_s: float, deck_radius_m: float, landed_speed_lim
         return ContactEvent(t_s, outcome, s.horizontal_error_m, s.closing_speed_mps, s.deck_tilt_rad,
                             s.vehicle_tilt_rad, detail)
 
+    if s.surface == "sea":
+        return ev("missed_deck", f"in the sea, {s.horizontal_error_m:.2f} m from the deck centre, closing "
+                                 f"{s.closing_speed_mps:.2f} m/s")
     if s.relative_tilt_rad > crash_tilt_rad:
         return ev("crashed", f"tilt {math.degrees(s.relative_tilt_rad):.1f} deg relative to the {s.surface}")
     if s.closing_speed_mps > crash_speed_mps or s.relative_speed_mps > 2.0 * crash_speed_mps:
         return ev("crashed", f"closing {s.closing_speed_mps:.2f} m/s, relative {s.relative_speed_mps:.2f} m/s "
                              f"on the {s.surface}")
-    if s.surface == "sea":
-        return ev("missed_deck", f"in the sea, {s.horizontal_error_m:.2f} m from the deck centre")
     if s.horizontal_error_m > deck_radius_m:
         return ev("missed_deck", f"on the ship outside the landing circle ({s.horizontal_error_m:.2f} m > "
                                  f"{deck_radius_m:.2f} m)")
