@@ -262,3 +262,58 @@ def test_loop_applies_params_between_steps():
         loop.stop()
         th.join(5)
         loop.close()
+
+
+class ScriptedContactWorld(FakeWorld):
+    """Heights and contacts set by the test."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.contacts: list = []
+        self.on_deck = True
+        self.height_m = 0.0  # feet above the deck
+
+    def snapshot(self):
+        s = super().snapshot()
+        s.on_deck = self.on_deck
+        s.deck_down_m = -3.0
+        s.vehicle_down_m = -3.0 - self.height_m - self.params.gear_height_m
+        return s
+
+
+def test_contact_at_lift_off_is_not_the_landing():
+    from deckland.services.sim.contact import ContactEvent as WorldContact
+
+    w = ScriptedContactWorld()
+    loop = SimLoop(w, rate_hz=100.0)
+
+    def steps(n: int) -> None:
+        for _ in range(n):
+            loop.step_once()
+
+    def touch(t: float) -> WorldContact:
+        ev = WorldContact(sim_time_s=t, outcome="landed", touchdown_error_m=0.1, touchdown_rel_vz_mps=0.0,
+                          deck_tilt_rad=0.0, vehicle_tilt_rad=0.0)
+        w.contacts.append(ev)
+        w.on_deck = True
+        w.height_m = 0.0
+        return ev
+
+    steps(10)
+    w.on_deck, w.height_m = False, 0.2  # lifts off, the deck rises under it
+    steps(5)
+    touch(1.0)
+    steps(5)
+    assert loop.contact is None and loop.counters["contacts_at_liftoff"] == 1
+    w.on_deck, w.height_m = False, 0.3
+    steps(3)
+    w.height_m = 5.0  # a real flight
+    steps(3)
+    w.height_m = 0.01
+    steps(2)
+    landing = touch(2.0)
+    steps(2)
+    assert loop.contact is landing
+    touch(3.0)  # later contacts do not replace the first landing
+    steps(2)
+    assert loop.contact is landing

@@ -4,7 +4,9 @@
 - one RTKLIB-like solution stream per rover antenna (llh with velocity, CRLF lines, no header, like rtkrcv's
   ``outstr1-type=tcpsvr``): the vehicle on 52001, the platform (deck) on 52002;
 - ground truth ``SimTruth`` on ``deckland/sim/truth`` at 20 Hz of simulated time, the first ``ContactEvent`` on
-  ``deckland/sim/contact`` (republished at 1 Hz for late subscribers);
+  ``deckland/sim/contact`` (republished at 1 Hz for late subscribers) that ends a flight: contacts before the
+  vehicle's feet had cleared the deck by MIN_CLEARANCE_M since lift-off (a heaving deck catching the vehicle as it
+  lifts off) are logged and counted (``contacts_at_liftoff``), not published;
 - the SimParams are live parameters (wind, sea state, ship speed, GNSS scenario, ...).
 
 The physics runs at a fixed step (``--rate-hz``) paced to the wall clock times ``--speed`` in its own thread, which
@@ -41,6 +43,8 @@ ROVERS = ("vehicle", "platform")
 TRUTH_RATE_HZ = 20.0
 CONTACT_REPUBLISH_S = 1.0
 MAX_LAG_S = 0.25
+#: a contact counts as the end of a flight only after the feet were this high above the deck since lift-off
+MIN_CLEARANCE_M = 0.5
 LINE_CLIENT_MAX_PENDING = 64 * 1024
 
 #: command-line flag (argparse dest) -> SimParams field
@@ -273,6 +277,8 @@ class SimLoop:
         self._new_params: SimParams | None = None
         self._stop = threading.Event()
         self.contact: Any = None
+        self._contacts_seen = 0
+        self._clearance_m = 0.0
         self.latest: Any = None
         self.error: BaseException | None = None
         self.steps = 0
@@ -394,9 +400,31 @@ class SimLoop:
         if w.t_s + 1e-9 >= self._truth_next_s:
             self._truth.append((snap, self.unix0))
             self._truth_next_s = max(self._truth_next_s + 1.0 / TRUTH_RATE_HZ, w.t_s)
-        if self.contact is None and w.contact is not None:
-            self.contact = w.contact
-            self.log.info("contact: %s", w.contact)
+        self._contacts(snap)
+
+    def _contacts(self, snap: Any) -> None:
+        """The first contact that ends a real flight: contacts before the feet had cleared the deck by
+        MIN_CLEARANCE_M since the last lift-off (the heaving deck catching the vehicle as it lifts off) are
+        counted and logged, not published."""
+        w = self.world
+        contacts = getattr(w, "contacts", None)
+        if contacts is None:
+            contacts = [w.contact] if w.contact is not None else []
+        while self._contacts_seen < len(contacts):
+            ev = contacts[self._contacts_seen]
+            self._contacts_seen += 1
+            if self._clearance_m >= MIN_CLEARANCE_M:
+                if self.contact is None:
+                    self.contact = ev
+                    self.log.info("contact: %s", ev)
+            else:
+                self.counters["contacts_at_liftoff"] += 1
+                self.log.info("contact %.2f m after lift-off ignored: %s", self._clearance_m, ev)
+        if snap.on_deck:
+            self._clearance_m = 0.0
+        else:
+            gear = float(getattr(w.params, "gear_height_m", 0.0))
+            self._clearance_m = max(self._clearance_m, snap.deck_down_m - snap.vehicle_down_m - gear)
 
     def _gnss(self, sim_t: float) -> None:
         now_unix = self.unix0 + sim_t
