@@ -337,3 +337,22 @@ def test_steps_per_second_report():
     el = time.perf_counter() - t0
     print(f"World.step: {n / el:.0f} steps/s = {n * 0.02 / el:.0f}x real time at dt 0.02 s (one core)")
     assert w.t_s > 0
+
+
+def test_takeoff_bounce_is_not_a_contact_event():
+    """A deck that catches the vehicle again just after lift-off is part of the takeoff, not a landing."""
+    from deckland.services.sim.world import World
+
+    w = World(SimParams(), seed=1)
+    b = w.body
+    d = w.deck_state()
+    w.on_deck, w._flown, w._clear_of_deck = False, True, False  # just lifted off, 0.1 m up, falling back
+    b.d_ = d[2] - w.params.gear_height_m - 0.1
+    for _ in range(200):
+        w.step(0.005)
+    assert w.on_deck and w.contact is None and w.takeoff_recontacts == 1
+    w.on_deck, w._flown, w._clear_of_deck = False, True, False
+    b.d_ = d[2] - w.params.gear_height_m - 0.6  # once clear of the deck, a contact is an event
+    for _ in range(200):
+        w.step(0.005)
+    assert w.contact is not None and w.contact.outcome == "crashed" and w.takeoff_recontacts == 1  # 3.4 m/s

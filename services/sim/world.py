@@ -7,7 +7,8 @@ ekf_origin``. Time: ``t_s`` simulated seconds since the World was built (= the a
 
 The vehicle starts resting on the deck centre, nose along the ship's heading, and moves with the ship until it lifts
 off (thrust above its weight). Every contact after a lift-off is classified (contact.py); the first one is kept in
-``World.contact`` (all in ``World.contacts``). After a contact with the deck or ship the vehicle rests on it and moves
+``World.contact`` (all in ``World.contacts``). A contact with the deck before the feet have been ``CLEAR_OF_DECK_M``
+above it since the lift-off is part of the takeoff (counted in ``takeoff_recontacts``), not an event. After a contact with the deck or ship the vehicle rests on it and moves
 with it (it can take off again); after a contact with the sea it floats where it fell and cannot take off.
 
 Determinism: all randomness comes from ``numpy.random.SeedSequence(seed)`` spawned into independent streams for the
@@ -31,6 +32,9 @@ from .waves import Sea
 from .wind import Wind
 
 ROVERS = ("vehicle", "platform")
+#: after a lift-off, contacts with the deck count (are classified) only once the feet have been this high above it;
+#: before that the vehicle is simply still taking off (a heaving deck may catch it again)
+CLEAR_OF_DECK_M = 0.5
 
 
 @dataclass
@@ -140,6 +144,8 @@ class World:
         self._rest_dyaw = 0.0
         self._place_on_deck()
         self._flown = False
+        self._clear_of_deck = True
+        self.takeoff_recontacts = 0
         b = self.body
         self.ekf_origin_ned = (b.n, b.e, b.d_)
         self._sync_autopilot_nav()
@@ -233,11 +239,16 @@ class World:
             if ap.armed and b.thrust_n * math.cos(b.roll) * math.cos(b.pitch) > self.params.mass_kg * G:
                 self.on_deck = False
                 self._flown = True
+                self._clear_of_deck = False
                 b.step(dt_s, wind)
             else:
                 self._place_on_deck()
         else:
             b.step(dt_s, wind)
+            if not self._clear_of_deck:
+                d = self._deck
+                if d[2] - (b.d_ + self.params.gear_height_m) > CLEAR_OF_DECK_M:
+                    self._clear_of_deck = True
             self._check_contact()
         # battery: hover current ~ 20 A for this vehicle, scaling with thrust^1.5; 0.3 A avionics
         if ap.armed:
@@ -278,6 +289,17 @@ class World:
             svn = sve = svd = 0.0
         rvn, rve, rvd = b.vn - svn, b.ve - sve, b.vd - svd
         closing = rvn * nrm[0] + rve * nrm[1] + rvd * nrm[2]
+        if surface == "deck" and not self._clear_of_deck:
+            # still taking off: back onto the deck where it is, no contact event
+            self.takeoff_recontacts += 1
+            ch, sh = math.cos(h), math.sin(h)
+            rn, re = b.n - dn, b.e - de
+            self._rest_fwd = rn * ch + re * sh
+            self._rest_right = -rn * sh + re * ch
+            self._rest_dyaw = b.yaw - h
+            self.on_deck = True
+            self._place_on_deck()
+            return
         rel_tilt = math.acos(max(-1.0, min(1.0, zn * nrm[0] + ze * nrm[1] + zd * nrm[2])))
         deck_tilt = math.acos(max(-1.0, min(1.0, nrm[2])))
         state = ContactState(
