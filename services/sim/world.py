@@ -148,7 +148,6 @@ class World:
         self.takeoff_recontacts = 0
         b = self.body
         self.ekf_origin_ned = (b.n, b.e, b.d_)
-        self._sync_autopilot_nav()
         self.autopilot.home_ned = (0.0, 0.0, 0.0)
         # battery
         self._used_mah = 0.0
@@ -214,9 +213,6 @@ class World:
         b.an = b.ae = b.ad = 0.0
 
     # ================================================================================================ step
-    def _sync_autopilot_nav(self) -> None:
-        pass
-
     def step(self, dt_s: float) -> None:
         if not (0.0 < dt_s <= 0.05):
             raise ValueError(f"dt_s must be in (0, 0.05] s, got {dt_s!r}")
