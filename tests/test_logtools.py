@@ -125,7 +125,8 @@ def test_report_on_the_synthetic_landing(landing_log, tmp_path, capsys):
     assert a["permission"]["first_granted_s"] == pytest.approx(L.permission_t, abs=0.06)
     assert [t["to"] for t in a["transitions"]] == ["HOVER", "DESCENT", "FINAL", "TOUCHDOWN", "LANDED"]
     assert a["aborts"] == []
-    for name in ("horizontal_error.png", "altitude.png", "control.png", "fsm_timeline.png", "land_permission.png"):
+    for name in ("horizontal_error.png", "altitude.png", "control.png", "fsm_timeline.png", "land_permission.png",
+                 "attempt1_landing.png"):
         data = (out / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
     assert sorted(rep["figures"]) == sorted(p.name for p in out.glob("*.png"))

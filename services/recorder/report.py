@@ -175,13 +175,14 @@ def analyse(series: dict[str, Series], vehicle: str | None = None) -> dict[str, 
 
 # ------------------------------------------------------------------------------------------------ figures
 
-def _col(s: Series, name: str, t0: float) -> tuple[list[float], list[float]]:
+def _col(s: Series, name: str, t0: float, valid: str | None = None) -> tuple[list[float], list[float]]:
+    """(times since t0, values) of one numeric field; NaN (a gap in the line) where ``valid`` is false."""
     ts, vs = [], []
     for t, m in s:
         v = m.get(name)
         if isinstance(v, int | float):
             ts.append(t - t0)
-            vs.append(float(v))
+            vs.append(float(v) if valid is None or m.get(valid) else math.nan)
     return ts, vs
 
 
@@ -218,7 +219,7 @@ def figures(series: dict[str, Series], rep: dict[str, Any], out: Path) -> list[P
     if fsm or vel or truth:
         fig, ax = plt.subplots(figsize=(7, 3.2))
         if fsm:
-            ax.plot(*_col(fsm, "horizontal_error_m", t0), label="FSM estimate")
+            ax.plot(*_col(fsm, "horizontal_error_m", t0, valid="data_ok"), label="FSM estimate (data ok)")
         elif vel:
             ax.plot(*_col(vel, "horizontal_error_m", t0), label="controller estimate")
         if truth:
@@ -243,7 +244,7 @@ def figures(series: dict[str, Series], rep: dict[str, Any], out: Path) -> list[P
             ax1.plot(tt, [-m["vehicle_down_m"] for _, m in truth], label="vehicle (truth)")
             ax1.plot(tt, [-m["deck_down_m"] for _, m in truth], label="deck (truth)")
         if deck:
-            td, dd = _col(deck, "down_m", t0)
+            td, dd = _col(deck, "down_m", t0, valid="valid")
             ax1.plot(td, [-x for x in dd], label="deck (estimate)", ls="--")
         if rtk:
             tr, dr = _col(rtk, "down_m", t0)
@@ -252,7 +253,7 @@ def figures(series: dict[str, Series], rep: dict[str, Any], out: Path) -> list[P
         ax1.set_title("Altitude and deck height (up positive)")
         ax1.legend(loc="upper right")
         if fsm:
-            ax2.plot(*_col(fsm, "height_above_deck_m", t0), label="height above deck")
+            ax2.plot(*_col(fsm, "height_above_deck_m", t0, valid="data_ok"), label="height above deck")
             ax2.plot(*_col(fsm, "height_ref_m", t0), label="reference", ls="--")
             ax2.legend(loc="upper right")
         ax2.set_ylabel("height above deck [m]")
@@ -304,13 +305,58 @@ def figures(series: dict[str, Series], rep: dict[str, Any], out: Path) -> list[P
         ax.set_title("Land permission (policy: " + str(fsm[-1][1].get("permission_policy", "")) + ")")
         ax.legend(loc="center right")
         save(fig, "land_permission.png")
+    # one close-up per attempt: from the land command to its end, states shaded
+    cmap = plt.get_cmap("tab10")
+    for att in rep["attempts"]:
+        a_s, b_s = att["land_command_s"], att["end_s"]
+        if att.get("contact_s") is not None:
+            b_s = min(b_s, att["contact_s"] + 3.0)
+        win = [(t, m) for t, m in fsm if a_s - 1.0 <= t - t0 <= b_s]
+        if not win:
+            continue
+        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+        ta = t0 + a_s
+        for ax in (ax1, ax2):
+            seg_start, cur = win[0][0], win[0][1]["state"]
+            for t, m in win[1:] + [(win[-1][0], {"state": None})]:
+                if m["state"] != cur:
+                    ax.axvspan(seg_start - ta, t - ta, color=cmap(STATES.index(cur) % 10), alpha=0.12, lw=0)
+                    if ax is ax1 and t - seg_start > 0.04 * (b_s - a_s + 1.0):
+                        ax.text((seg_start + t) / 2 - ta, 1.0, cur, transform=ax.get_xaxis_transform(),
+                                ha="center", va="bottom", fontsize=7)
+                    seg_start, cur = t, m["state"]
+            if att.get("contact_s") is not None:
+                ax.axvline(att["contact_s"] - a_s, color="tab:red", ls=":", lw=1.0)
+        ax1.plot([t - ta for t, _ in win], [m.get("horizontal_error_m", math.nan) if m.get("data_ok") else math.nan
+                                            for _, m in win], label="FSM estimate")
+        tw = [(t, m) for t, m in truth if a_s - 1.0 <= t - t0 <= b_s]
+        if tw:
+            ax1.plot([t - ta for t, _ in tw], [math.hypot(m["vehicle_north_m"] - m["deck_north_m"],
+                                                          m["vehicle_east_m"] - m["deck_east_m"]) for _, m in tw],
+                     label="truth (sim)")
+        ax1.set_ylabel("horizontal error [m]")
+        ax1.legend(loc="upper right")
+        ax2.plot([t - ta for t, _ in win], [m.get("height_above_deck_m", math.nan) if m.get("data_ok") else math.nan
+                                            for _, m in win], label="height above deck")
+        ax2.plot([t - ta for t, _ in win], [m.get("height_ref_m", math.nan) for _, m in win], ls="--",
+                 label="reference")
+        ax2.set_ylabel("height above deck [m]")
+        ax2.set_xlabel("time since the land command [s]")
+        ax2.legend(loc="upper right")
+        td = att.get("touchdown_error_m")
+        fig.suptitle(f"Attempt {att['attempt']}: {att['outcome']}"
+                     + (f", touchdown error {td:.2f} m" if isinstance(td, int | float) else ""), y=1.02)
+        save(fig, f"attempt{att['attempt']}_landing.png")
     return paths
 
 
 # ------------------------------------------------------------------------------------------------ CLI
 
 def _fmt(x: Any, spec: str) -> str:
-    return "-" if x is None else format(x, spec)
+    if x is None:
+        width = int(spec.split(".")[0] or 0)
+        return "-".rjust(width)
+    return format(x, spec)
 
 
 def summary_table(rep: dict[str, Any]) -> str:
