@@ -233,7 +233,7 @@ class LandingFsm:
         self._out_transitions.append(tr)
         self.state, self.reason, self._entered_s = state, reason, now
         self._t = {}  # fix (b): timers and counters of the new state start from zero
-        if state == State.FINAL:
+        if state == State.FINAL and self.p.reset_permission_on_final:
             self.policy.reset()
             self.permission = False  # a permission computed before the entry does not count
         if state == State.FAILSAFE:
@@ -252,7 +252,9 @@ class LandingFsm:
 
     def _fail(self, reason: str, now: float, back_to: State = State.ABORT) -> None:
         """A failed landing step: go around (counted), or give up after max_retries (fix (a))."""
-        if self.retries >= self.p.max_retries:
+        if back_to == State.ABORT and self.p.go_around_state == "HOVER":
+            back_to = State.HOVER  # the thesis's go-around: straight back to State 1
+        if not self.p.unbounded_retries and self.retries >= self.p.max_retries:
             self.land_requested = False
             self._go(State.HOVER, f"gave up after {self.retries} go-arounds: {reason}; land again to retry", now)
         else:
@@ -670,6 +672,8 @@ class LandingFsm:
                                     or g.horizontal_error_m > p.deck_radius_m, dt)
                 if not hl.data_ok:
                     self._fail(f"data lost before contact: {hl.why()}", now)
+                elif not p.touchdown_go_around:
+                    pass  # the thesis's State 4: no way back (data loss above still goes around)
                 elif out_s > p.small_cylinder_exit_s or (out_s > 0 and p.small_cylinder_exit_s == 0):
                     self._fail(f"left the deck radius before contact (error "
                                f"{g.horizontal_error_m or math.nan:.1f} m > {p.deck_radius_m:g} m)", now)

@@ -11,7 +11,7 @@ centre in the NED horizontal plane. The cylinders are the thesis's Fig 5.3 bound
 
 from __future__ import annotations
 
-from deckland.shared.params import Choice, Float, Int, Params
+from deckland.shared.params import Bool, Choice, Float, Int, Params
 
 #: RTK fix names that may be required by ``min_fix``, best first
 FIX_CHOICES = ("fix", "float", "dgps", "single")
@@ -49,6 +49,17 @@ class FsmParams(Params, kw_only=True):
                                         "TOUCHDOWN may start (fix (b))") = 2.0
     hold_tolerance_m: Float("m", 0.05, 2.0, "FINAL: |height - hold height| that counts as holding") = 0.4
     max_retries: Int("", 0, 20, "Go-arounds (back-transitions) per land command before giving up (fix (a))") = 3
+    # ---------------------------------------------------------------- the 2019 behaviour (deckland profile thesis-2019)
+    unbounded_retries: Bool("thesis: go-arounds never end the attempt (max_retries ignored: defect (a), "
+                            "the HOVER<->DESCENT loop)") = False
+    go_around_state: Choice("Where a go-around goes: ABORT (climb to the hover height, then HOVER) or HOVER "
+                            "(thesis: State 1 at once, which descends again while the land flag is set)",
+                            "ABORT", "HOVER") = "ABORT"
+    reset_permission_on_final: Bool("Restart the permission policy on entering FINAL; off (thesis): a permission "
+                                    "earned during DESCENT counts, so with final_hold_s 0 DESCENT jumps to "
+                                    "TOUCHDOWN (defect (b))") = True
+    touchdown_go_around: Bool("TOUCHDOWN may go around (leaving the deck radius, timeout); off (thesis): no way "
+                              "back (only lost data still aborts)") = True
 
     # ---------------------------------------------------------------- per-state timeouts (each has a defined exit)
     takeoff_timeout_s: Float("s", 5.0, 300.0, "TAKEOFF: -> HOVER if airborne, else IDLE (disarm)") = 40.0
