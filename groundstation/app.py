@@ -259,8 +259,14 @@ class GroundStation:
             if self._last_fsm_state is not None:
                 self._log(now, f"{self._last_fsm_state} -> {fs.state}" + (f": {fs.reason}" if fs.reason else ""))
             self._last_fsm_state = fs.state
+        inputs = scene_inputs(snap, self.vehicle, now, stale)
+        if inputs.deck_radius_m is None:  # no sim: the deck size the fsm works with
+            fsm_params = self._fsm_params(snap)
+            r = fsm_params.msg.values.get("deck_radius_m") if fsm_params is not None else None
+            if isinstance(r, int | float) and not isinstance(r, bool):
+                inputs.deck_radius_m = float(r)
         with self.server.atomic():
-            self.scene.update(scene_inputs(snap, self.vehicle, now, stale), self.vehicle, now)
+            self.scene.update(inputs, self.vehicle, now)
             self._set_html("status", self.status, rows_to_html(status_rows(snap, self.vehicle, now, stale)))
             self._set_html("services", self.services, rows_to_html(service_rows(snap, now)))
             self._set_html("events", self.events, self._events_html())
@@ -277,10 +283,14 @@ class GroundStation:
         p = self.params
         fallback = Cylinders(p.large_cylinder_radius_m, p.large_cylinder_top_m, p.small_cylinder_radius_m,
                              p.small_cylinder_bottom_m, p.small_cylinder_top_m)
+        fsm = self._fsm_params(snap)
+        return cylinders_from(fsm.msg.values if fsm is not None else None, fallback)
+
+    def _fsm_params(self, snap: Any) -> Any:
         fsm = snap.params.get((self.vehicle, "fsm"))
         if fsm is None:
             fsm = next((it for (_, svc), it in snap.params.items() if svc == "fsm"), None)
-        return cylinders_from(fsm.msg.values if fsm is not None else None, fallback)
+        return fsm
 
     def _log(self, now: float, text: str) -> None:
         self._log_lines.appendleft(f"{time.strftime('%H:%M:%S', time.localtime(now))} {text}")

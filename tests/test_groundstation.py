@@ -144,3 +144,53 @@ def test_plot_rows_drop_nan_samples():
     out = finite_rows(t, np.array([1.0, np.nan, 3.0, 4.0]), np.array([1.0, 2.0, np.nan, 4.0]))
     assert out is not None and out[0].tolist() == [0.0, 3.0]
     assert finite_rows(t, np.full(4, np.nan)) is None
+
+
+def test_ground_image_config(tmp_path):
+    from deckland.groundstation.scene import GroundImage
+
+    png = tmp_path / "map.png"
+    import imageio.v3 as iio
+
+    iio.imwrite(png, np.zeros((8, 16, 3), np.uint8))
+    gi = GroundImage.from_config({"path": str(png), "south_west_ne_m": [-50, -100], "north_east_ne_m": [50, 100]})
+    assert (gi.north_min_m, gi.east_min_m, gi.north_max_m, gi.east_max_m) == (-50, -100, 50, 100)
+    gi = GroundImage.from_config({"path": str(png), "origin": "63.44,10.40,40", "south_west": [63.439, 10.398],
+                                  "north_east": [63.441, 10.402]})
+    assert gi.north_min_m == pytest.approx(-111.6, abs=1.0) and gi.east_max_m == pytest.approx(100.0, abs=1.5)
+    with pytest.raises(ValueError, match="north_east must lie"):
+        GroundImage.from_config({"path": str(png), "south_west_ne_m": [50, 0], "north_east_ne_m": [-50, 10]})
+    with pytest.raises(ValueError, match="not found"):
+        GroundImage.from_config({"path": str(tmp_path / "nope.png"), "south_west_ne_m": [0, 0],
+                                 "north_east_ne_m": [1, 1]})
+
+
+def test_scene_panel_with_ground_image_and_inputs(tmp_path):
+    """Build the real scene on a real viser server (no browser) and feed it one update."""
+    import imageio.v3 as iio
+    import viser
+    from conftest import free_port
+    from deckland.groundstation.params import GroundstationParams
+    from deckland.groundstation.scene import GroundImage, ScenePanel
+    from deckland.groundstation.state import Pose, SceneInputs
+
+    png = tmp_path / "map.png"
+    iio.imwrite(png, np.full((8, 16, 3), 200, np.uint8))
+    gi = GroundImage.from_config({"path": str(png), "south_west_ne_m": [-50, -100], "north_east_ne_m": [50, 100]})
+    port = free_port()
+    server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
+    try:
+        sp = ScenePanel(server, GroundstationParams(), gi)
+        assert sp.image is not None
+        sp.set_cylinders(Cylinders(2.0, 12.0, 1.0, 2.0, 4.0))
+        assert sp.large.height == 12.0 and sp.small.height == pytest.approx(2.0)
+        sp.update(SceneInputs(Pose(10.0, 20.0, -15.0, 0.1, 0.0, 0.5), Pose(9.0, 19.0, 0.2, yaw_rad=0.5), 1.5,
+                              (1.0, 0.0, 0.5), (0.0, 5.0, 0.0)), "hexa1", 100.0)
+        assert tuple(sp.vehicle.position) == (20.0, 10.0, 15.0)
+        assert tuple(sp.world.position) == (-19.0, -9.0, 0.0)  # follow-ship: deck at the scene origin
+        assert sp.vel_arrow.visible and sp.wind_arrow.visible
+        assert np.allclose(sp.vel_arrow.points[0, 1] - sp.vel_arrow.points[0, 0], (0.0, 1.0, -0.5))
+        sp.set_follow_ship(False)
+        assert tuple(sp.world.position) == (0.0, 0.0, 0.0)
+    finally:
+        server.stop()

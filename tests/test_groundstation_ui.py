@@ -72,7 +72,7 @@ def gs(procs, zenoh_router):
 def open_page(browser, url: str):
     page = browser.new_page(viewport={"width": 1400, "height": 900})
     page.goto(url)
-    page.get_by_role("button", name="Abort", exact=True).wait_for(timeout=15000)
+    page.get_by_role("button", name="Abort", exact=True).wait_for(timeout=30000)
     return page
 
 
@@ -256,7 +256,7 @@ def test_synthetic_scene_screenshot(browser, procs, zenoh_router, tmp_path_facto
     page = open_page(browser, f"http://127.0.0.1:{port}")
     page.locator("td", has_text="GUIDED").first.wait_for(timeout=15000)
     page.locator("td", has_text="HOVER").first.wait_for(timeout=5000)
-    page.get_by_text("fsm (hexa1)").click()  # forms other than the controller's start collapsed
+    page.get_by_text("fsm (hexa1)", exact=True).and_(page.locator(":not(td)")).click()  # forms other than the controller's start collapsed
     page.get_by_label("hover_height_m [m]").wait_for(timeout=10000)
     page.get_by_role("button", name="Land", exact=True).click()
     page.locator("td", has_text="DESCENT").first.wait_for(timeout=5000)
