@@ -97,13 +97,18 @@ class HorizontalPid:
 
     def step(self, p: ControllerParams, err: np.ndarray, err_rate: np.ndarray, ff: np.ndarray, dt: float,
              integrate: bool = True) -> np.ndarray:
+        if p.kp_east < 0.0 and p.ki_east < 0.0 and p.kd_east < 0.0:  # same gains on north and east
+            kp, ki, kd = p.kp_horizontal, p.ki_horizontal, p.kd_horizontal
+        else:  # per-axis gains (north, east), as the thesis's x/y tables
+            kp = np.array([p.kp_horizontal, p.kp_east if p.kp_east >= 0.0 else p.kp_horizontal])
+            ki = np.array([p.ki_horizontal, p.ki_east if p.ki_east >= 0.0 else p.ki_horizontal])
+            kd = np.array([p.kd_horizontal, p.kd_east if p.kd_east >= 0.0 else p.kd_horizontal])
         if integrate:
             e_int = np.where(np.abs(err) <= p.integral_zone_horizontal_m, err, 0.0)  # near the target only
-            self.integral = np.clip(self.integral + p.ki_horizontal * e_int * dt,
+            self.integral = np.clip(self.integral + ki * e_int * dt,
                                     -p.max_integral_horizontal_mps, p.max_integral_horizontal_mps)
-        if p.ki_horizontal <= 0.0:
-            self.integral = np.zeros(2)
-        return ff + p.kp_horizontal * err + self.integral + p.kd_horizontal * err_rate
+        self.integral = np.where(np.asarray(ki) <= 0.0, 0.0, self.integral)
+        return ff + kp * err + self.integral + kd * err_rate
 
 
 def forecast_rate(deck: DeckState, at_s: float) -> float | None:

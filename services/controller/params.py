@@ -46,6 +46,9 @@ class ControllerParams(Params, kw_only=True):
     kp_horizontal: Float("1/s", 0.0, 10.0, "Horizontal proportional gain on position error") = 0.8
     ki_horizontal: Float("1/s^2", 0.0, 5.0, "Horizontal integral gain on position error") = 0.02
     kd_horizontal: Float("1", 0.0, 5.0, "Horizontal gain on velocity error (deck minus vehicle)") = 0.8
+    kp_east: Float("1/s", -1.0, 10.0, "East proportional gain if >= 0 (thesis y axis); -1: kp_horizontal") = -1.0
+    ki_east: Float("1/s^2", -1.0, 5.0, "East integral gain if >= 0; -1: ki_horizontal") = -1.0
+    kd_east: Float("1", -1.0, 5.0, "East velocity-error gain if >= 0; -1: kd_horizontal") = -1.0
     max_integral_horizontal_mps: Float("m/s", 0.0, 10.0, "Clamp of each horizontal integral term") = 2.0
     integral_zone_horizontal_m: Float("m", 0.0, 1000.0, "Each horizontal integral accumulates only while that axis's "
                                       "|error| is below this") = 1.0
