@@ -89,7 +89,8 @@ def sqrt_controller(error: float, p: float, second_ord_lim: float, dt: float) ->
     if second_ord_lim <= 0.0:
         out = error * p
     elif p == 0.0:
-        out = math.copysign(math.sqrt(2.0 * second_ord_lim * abs(error)), error)
+        out = math.sqrt(2.0 * second_ord_lim * abs(error))
+        out = out if error >= 0.0 else -out
     else:
         linear = second_ord_lim / (p * p)
         if error > linear:
@@ -99,8 +100,11 @@ def sqrt_controller(error: float, p: float, second_ord_lim: float, dt: float) ->
         else:
             out = error * p
     if dt > 0.0:
-        lim = abs(error) / dt
-        out = max(-lim, min(lim, out))
+        lim = (error if error >= 0.0 else -error) / dt
+        if out > lim:
+            return lim
+        if out < -lim:
+            return -lim
     return out
 
 
