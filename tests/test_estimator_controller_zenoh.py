@@ -120,6 +120,11 @@ def test_platform_estimator_over_zenoh(zenoh_router, zsession):
         wait_for(lambda: run.svc.counters["rejected"] >= 2, 5.0, what="rejected payloads counted")
         t0 = time.time()
         wait_for(lambda: len(states.since(t0)) >= 10, 5.0, what="DeckState after bad payloads")
+        # an epoch 3 s before its arrival: counted (clock check) and rejected as out of order by the core
+        pub.put(encode(deck_rtk(time.time() - 3.0, 0.0)))
+        wait_for(lambda: run.svc.counters["latency_out_of_range"] >= 1, 5.0, what="latency counted")
+        wait_for(lambda: run.svc.counters["rejected_out_of_order"] >= 1, 5.0, what="out-of-order counted")
+        assert states.last().valid
 
         # live parameter: accepted and echoed; out of range: refused with a message
         param_set(zsession, "platform", "platform-estimator", "ok1", {"filter_time_constant_s": 3.5})

@@ -41,8 +41,20 @@ def build(ctx: ServiceContext) -> tuple[Service, Callable[[float], None]]:
     out = svc.publisher(keys.controller_command(v))
     svc.on_params(core.set_params)
 
+    seen = {"rtk": 0, "warned_s": 0.0}
+
     def tick(now: float) -> None:
         p = core.params
+        msg, recv = rtk.latest()
+        if msg is not None and rtk.count != seen["rtk"]:
+            seen["rtk"] = rtk.count
+            latency = recv - msg.sample_time_s
+            if latency < -0.1 or latency > p.rtk_timeout_s:
+                svc.counters["latency_out_of_range"] += 1
+                if recv - seen["warned_s"] > 10.0:
+                    seen["warned_s"] = recv
+                    svc.log.warning("vehicle RTK epoch %.3f s %s its arrival: is this computer's clock synchronised "
+                                    "to GNSS/UTC (chrony, PPS)?", abs(latency), "before" if latency > 0 else "after")
         # also drop by local receive time (the core checks the messages' own times)
         inputs = ControllerInputs(fsm=fsm.get(now, p.fsm_timeout_s), deck=deck.get(now, p.deck_timeout_s),
                                   rtk=rtk.get(now, p.rtk_timeout_s), odometry=odo.get(now, p.odometry_timeout_s))

@@ -40,8 +40,18 @@ def build(ctx: ServiceContext) -> tuple[Service, Callable[[float], None]]:
     svc.on_params(core.set_params)
     svc.log.info("estimating the deck from rover %r (%s)", rover, keys.rtk_solution(rover))
 
+    last_clock_warn = [0.0]
+
     def tick(now: float) -> None:
-        for sol, _recv in solutions.drain():
+        for sol, recv in solutions.drain():
+            latency = recv - sol.sample_time_s
+            if latency < -0.1 or latency > core.params.stale_after_s:
+                svc.counters["latency_out_of_range"] += 1
+                if recv - last_clock_warn[0] > 10.0:
+                    last_clock_warn[0] = recv
+                    svc.log.warning("platform RTK epoch %.3f s %s its arrival: is this computer's clock synchronised "
+                                    "to GNSS/UTC (chrony, PPS)?", abs(latency),
+                                    "before" if latency > 0 else "after")
             core.update(sol)
         for name, count in core.counters.items():
             svc.counters[name] = count
