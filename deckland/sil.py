@@ -244,7 +244,9 @@ def _subscribe(session: Any, vehicle: str, w: Watch) -> list[Any]:
         w.truth = m
 
     def on_contact(m: ContactEvent) -> None:
-        if w.contact is None:
+        # the landing's touchdown is the first contact after the land command (a bounce on a heaving deck during
+        # takeoff is a contact too, and is not the landing)
+        if w.contact is None and w.land_sim_time_s is not None and m.sim_time_s >= w.land_sim_time_s:
             w.contact = m
 
     def on_result(m: CommandResult) -> None:
