@@ -493,3 +493,28 @@ def test_engaged_without_any_deck_holds_position_and_altitude():
         c = ctl.step(ControllerInputs(fsm=fsm(now), deck=None, rtk=rtk(now, pos, vel), odometry=odo(now, pos, vel)), now)
         assert c.engaged and c.vd_mps <= 0.0
     assert c is not None and c.ve_mps < -0.5 and c.err_east_m == pytest.approx(-pos[1] + 0.02, abs=0.03)
+
+
+def test_east_gains_default_to_the_horizontal_ones_and_can_differ():
+    p = load(ControllerParams, {"ki_horizontal": 0.0, "max_accel_horizontal_mps2": 0.0})
+    _, c = _one_step(p, veh=(-1.0, -1.0, -10.0))
+    assert c.vn_mps == pytest.approx(p.kp_horizontal) and c.ve_mps == pytest.approx(p.kp_horizontal)
+    _, c = _one_step(update(p, {"kp_east": 0.3}), veh=(-1.0, -1.0, -10.0))
+    assert c.vn_mps == pytest.approx(p.kp_horizontal) and c.ve_mps == pytest.approx(0.3)
+    ctl, c = _one_step(update(p, {"ki_east": 0.2, "ki_horizontal": 0.0}), veh=(-1.0, -1.0, -10.0))
+    assert ctl.hor.integral[0] == 0.0
+
+
+def test_thesis_profile_loads_if_present():
+    from conftest import REPO
+
+    prof = REPO / "deckland" / "profiles" / "thesis-2019.toml"
+    if not prof.exists():
+        pytest.skip("no thesis-2019 profile in this checkout")
+    import tomllib
+
+    table = tomllib.loads(prof.read_text()).get("controller", {})
+    p = load(ControllerParams, table)
+    _, c = _one_step(update(p, {"max_accel_horizontal_mps2": 0.0}), veh=(-1.0, -1.0, -10.0))
+    # first step: integral = Ki e dt = 0 (dt = 0), so the command is Kp e per axis (x = north, y = east)
+    assert c.vn_mps == pytest.approx(p.kp_horizontal) and c.ve_mps == pytest.approx(p.kp_east)
