@@ -196,3 +196,18 @@ def test_replay_keeps_timing_and_payloads(zenoh_router, zsession, tmp_path):
     assert errs[int(len(errs) * 0.9)] < 0.06, errs[-5:]  # a shared 2-core machine: some scheduling noise
     total_log = (want[-1].log_time_ns - want[0].log_time_ns) * 1e-9
     assert math.isclose(got[-1][0] - got[0][0], total_log, abs_tol=0.05)
+
+
+def test_a_rotated_chain_reports_and_exports_as_one_log(tmp_path):
+    from deckland.services.recorder.params import RecorderParams
+
+    events = synthetic_landing(T0)
+    one = write_log(events, tmp_path / "one").files
+    chain = write_log(events, tmp_path / "chain", params=RecorderParams(max_file_size_mb=0.1)).files
+    assert len(one) == 1 and len(chain) >= 4
+    r1 = report.make_report(one[0], tmp_path / "r1", with_figures=False)
+    r2 = report.make_report(chain, tmp_path / "r2", with_figures=False)
+    assert r1["attempts"] == r2["attempts"]
+    t1 = {t.topic: t.columns for t in export.tables_of(one[0])}
+    t2 = {t.topic: t.columns for t in export.tables_of(chain)}
+    assert t1 == t2

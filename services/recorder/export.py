@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from .reader import LogError, LogMessage, read_log
+from .reader import LogError, LogMessage, read_logs
 
 
 def var_name(topic: str, taken: set[str]) -> str:
@@ -169,31 +169,33 @@ def export_csv(tables: list[Table], out: Path) -> list[Path]:
     return paths
 
 
-def tables_of(path: Path, topics: list[str] | None = None) -> list[Table]:
-    log = read_log(path, topics)
+def tables_of(path: Path | list[Path], topics: list[str] | None = None) -> list[Table]:
+    log = read_logs(path if isinstance(path, list) else [path], topics)
     return [Table(topic, msgs) for topic, msgs in sorted(log.by_topic().items())]
 
 
 def main(argv: list[str]) -> int:
     p = argparse.ArgumentParser(prog="deckland export", description=(__doc__ or "").split("\n\n")[0])
-    p.add_argument("file", type=Path)
+    p.add_argument("file", type=Path, nargs="+", help="MCAP log (several: a rotated chain, exported as one)")
     p.add_argument("--format", choices=["mat", "csv"], required=True)
     p.add_argument("--out", type=Path, default=None, help="output directory (default: beside FILE)")
     p.add_argument("--topics", action="append", default=None, metavar="KEYEXPR",
                    help="only these topics (zenoh key expressions), repeatable")
     args = p.parse_args(argv)
-    if not args.file.is_file():
-        print(f"deckland export: no such file: {args.file}", file=sys.stderr)
+    missing = [f for f in args.file if not f.is_file()]
+    if missing:
+        print(f"deckland export: no such file: {missing[0]}", file=sys.stderr)
         return 2
     try:
         tables = tables_of(args.file, args.topics)
     except LogError as exc:
         print(f"deckland export: {exc}", file=sys.stderr)
         return 2
-    out = args.out or args.file.parent
+    first = args.file[0]
+    out = args.out or first.parent
     out.mkdir(parents=True, exist_ok=True)
     if args.format == "mat":
-        dest = out / (args.file.stem + ".mat")
+        dest = out / (first.stem + ".mat")
         export_mat(tables, dest)
         print(f"wrote {dest}: {len(tables)} structs")
     else:

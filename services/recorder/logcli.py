@@ -105,18 +105,24 @@ def main_log(argv: list[str]) -> int:
     p = argparse.ArgumentParser(prog="deckland log", description="inspect and repair deckland MCAP logs")
     sub = p.add_subparsers(dest="cmd", required=True)
     pi = sub.add_parser("info", help="topics, counts, rates, time span")
-    pi.add_argument("file", type=Path)
+    pi.add_argument("file", type=Path, nargs="+")
     pr = sub.add_parser("recover", help="rewrite a truncated log into a valid one (every complete message)")
     pr.add_argument("file", type=Path)
     pr.add_argument("-o", "--output", type=Path, default=None,
                     help="output file (default FILE with .recovered.mcap)")
     args = p.parse_args(argv)
-    if not args.file.is_file():
-        print(f"deckland log: no such file: {args.file}", file=sys.stderr)
+    files = args.file if isinstance(args.file, list) else [args.file]
+    missing = [f for f in files if not f.is_file()]
+    if missing:
+        print(f"deckland log: no such file: {missing[0]}", file=sys.stderr)
         return 2
     try:
         if args.cmd == "info":
-            return info(args.file)
+            for i, f in enumerate(files):
+                if i:
+                    print()
+                info(f)
+            return 0
         out = args.output or args.file.with_name(args.file.stem + ".recovered.mcap")
         n, res = recover(args.file, out)
     except LogError as exc:

@@ -227,3 +227,28 @@ def decoded(msgs: Iterable[LogMessage]) -> list[tuple[float, dict]]:
         if isinstance(obj, dict):
             out.append((m.log_time_s, obj))
     return out
+
+
+def read_logs(paths: Iterable[str | Path], topics: Iterable[str] | None = None) -> LogContents:
+    """Several files (a rotated chain) read as one log: messages merged by log time; ``walk.has_footer`` only if
+    every file has one; ``walk.reason`` names the files that stopped early."""
+    paths = [Path(p) for p in paths]
+    if len(paths) == 1:
+        return read_log(paths[0], topics)
+    topics = list(topics or [])
+    out = LogContents(path=paths[0], walk=WalkResult(complete=True, has_footer=True))
+    reasons = []
+    for p in paths:
+        one = read_log(p, topics, sort=False)
+        out.messages.extend(one.messages)
+        out.metadata.extend(one.metadata)
+        out.orphans += one.orphans
+        out.walk.records += one.walk.records
+        out.walk.dropped_chunks += one.walk.dropped_chunks
+        out.walk.complete &= one.walk.complete
+        out.walk.has_footer &= one.walk.has_footer
+        if not one.walk.has_footer:
+            reasons.append(f"{p.name}: {one.walk.reason}")
+    out.walk.reason = "; ".join(reasons)
+    out.messages.sort(key=lambda m: m.log_time_ns)
+    return out

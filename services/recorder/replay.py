@@ -18,7 +18,7 @@ from typing import Any
 
 from deckland.shared.zenoh_config import add_zenoh_arguments, open_session, settings_from
 
-from .reader import LogError, LogMessage, read_log, topic_matcher
+from .reader import LogError, LogMessage, read_logs, topic_matcher
 
 log = logging.getLogger("deckland.replay")
 
@@ -69,7 +69,7 @@ def replay(session: Any, msgs: list[LogMessage], speed: float = 1.0, restamp_sta
 
 def main(argv: list[str]) -> int:
     p = argparse.ArgumentParser(prog="deckland replay", description=(__doc__ or "").split("\n\n")[0])
-    p.add_argument("file", type=Path)
+    p.add_argument("file", type=Path, nargs="+", help="MCAP log (several: a rotated chain, replayed as one)")
     p.add_argument("--speed", type=float, default=1.0, help="playback speed factor (default 1 = real time)")
     p.add_argument("--topics", action="append", default=None, metavar="KEYEXPR",
                    help="only these topics (zenoh key expressions such as 'deckland/sim/**'), repeatable")
@@ -84,12 +84,13 @@ def main(argv: list[str]) -> int:
     if not (args.speed > 0):
         print("deckland replay: --speed must be > 0", file=sys.stderr)
         return 2
-    if not args.file.is_file():
-        print(f"deckland replay: no such file: {args.file}", file=sys.stderr)
+    missing = [f for f in args.file if not f.is_file()]
+    if missing:
+        print(f"deckland replay: no such file: {missing[0]}", file=sys.stderr)
         return 2
     try:
         zs = settings_from(args)
-        contents = read_log(args.file, args.topics)
+        contents = read_logs(args.file, args.topics)
     except (LogError, ValueError) as exc:
         print(f"deckland replay: {exc}", file=sys.stderr)
         return 2

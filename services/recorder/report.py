@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from .reader import LogError, decoded, read_log
+from .reader import LogError, decoded, read_logs
 
 Series = list[tuple[float, dict]]
 STATES = ["IDLE", "TAKEOFF", "HOVER", "DESCENT", "FINAL", "TOUCHDOWN", "LANDED", "ABORT", "FAILSAFE"]
@@ -373,11 +373,14 @@ def summary_table(rep: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def make_report(path: Path, out: Path, vehicle: str | None = None, with_figures: bool = True) -> dict[str, Any]:
-    log = read_log(path)
+def make_report(path: Path | list[Path], out: Path, vehicle: str | None = None,
+                with_figures: bool = True) -> dict[str, Any]:
+    """Analyse one log (or a rotated chain of files, given as a list), write figures + report.json into out."""
+    paths = path if isinstance(path, list) else [path]
+    log = read_logs(paths)
     series = {topic: decoded(msgs) for topic, msgs in log.by_topic().items()}
     rep = analyse(series, vehicle)
-    rep["log"] = str(path)
+    rep["log"] = str(paths[0]) if len(paths) == 1 else [str(p) for p in paths]
     rep["log_state"] = "complete" if log.walk.has_footer else f"truncated: {log.walk.reason}"
     out.mkdir(parents=True, exist_ok=True)
     figs = figures(series, rep, out) if with_figures else []
@@ -388,21 +391,23 @@ def make_report(path: Path, out: Path, vehicle: str | None = None, with_figures:
 
 def main(argv: list[str]) -> int:
     p = argparse.ArgumentParser(prog="deckland report", description=(__doc__ or "").split("\n\n")[0])
-    p.add_argument("file", type=Path, help="MCAP log")
+    p.add_argument("file", type=Path, nargs="+", help="MCAP log (several: a rotated chain, read as one log)")
     p.add_argument("--out", type=Path, default=None, help="output directory (default FILE without .mcap + _report)")
     p.add_argument("--vehicle", default=None, help="vehicle id (default: the one with an fsm/state topic)")
     p.add_argument("--no-figures", action="store_true", help="only report.json and the table")
     args = p.parse_args(argv)
-    if not args.file.is_file():
-        print(f"deckland report: no such file: {args.file}", file=sys.stderr)
+    missing = [f for f in args.file if not f.is_file()]
+    if missing:
+        print(f"deckland report: no such file: {missing[0]}", file=sys.stderr)
         return 2
-    out = args.out or args.file.with_name(args.file.stem + "_report")
+    first = args.file[0]
+    out = args.out or first.with_name(first.stem + "_report")
     try:
         rep = make_report(args.file, out, args.vehicle, not args.no_figures)
     except LogError as exc:
         print(f"deckland report: {exc}", file=sys.stderr)
         return 2
-    print(f"log: {args.file} ({rep['log_state']}), vehicle {rep['vehicle']}, {rep['duration_s']:.1f} s")
+    print(f"log: {' '.join(map(str, args.file))} ({rep['log_state']}), vehicle {rep['vehicle']}, {rep['duration_s']:.1f} s")
     print(summary_table(rep))
     print(f"\nwrote {out / 'report.json'} and {len(rep['figures'])} figures in {out}")
     return 0

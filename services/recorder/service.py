@@ -44,6 +44,7 @@ class Recorder:
         self.queue: queue.Queue[tuple[str, bytes, float]] = queue.Queue(p.queue_max_messages)
         self.received = 0
         self.dropped_queue_full = 0
+        self.writer_bugs = 0
         self._status: tuple[str, str] | None = None
         self._status_lock = threading.Lock()
         self.writer = LogWriter(output_dir, vehicle, svc.scope, p, on_status=self._writer_status)
@@ -65,6 +66,14 @@ class Recorder:
         with self._status_lock:
             self._status = (status, detail)
 
+    def _guarded(self, fn, *args) -> None:
+        try:
+            fn(*args)
+        except Exception:  # a bug must not stop the recording thread silently
+            self.writer_bugs += 1
+            self.svc.log.exception("recorder writer failed (%d so far)", self.writer_bugs)
+            self._writer_status("error", "internal writer error (see the recorder's log)")
+
     def _writer_loop(self) -> None:
         w = self.writer
         while not self._stop.is_set():
@@ -73,20 +82,22 @@ class Recorder:
             except queue.Empty:
                 item = None
             if item is not None:
-                w.write(*item)
+                self._guarded(w.write, *item)
                 for _ in range(1000):  # drain a batch, then look at the clock
                     try:
-                        w.write(*self.queue.get_nowait())
+                        item = self.queue.get_nowait()
                     except queue.Empty:
                         break
-            w.tick(time.time())
+                    self._guarded(w.write, *item)
+            self._guarded(w.tick, time.time())
         # shutdown: everything received so far goes into the file
         while True:
             try:
-                w.write(*self.queue.get_nowait())
+                item = self.queue.get_nowait()
             except queue.Empty:
                 break
-        w.close(time.time())
+            self._guarded(w.write, *item)
+        self._guarded(w.close, time.time())
 
     def start(self) -> None:
         self._thread.start()
@@ -110,6 +121,7 @@ class Recorder:
             c[k] = v
         c["rx"] = self.received
         c["dropped_queue_full"] = self.dropped_queue_full
+        c["writer_bugs"] = self.writer_bugs
         c["queued"] = self.queue.qsize()
         with self._status_lock:
             st, self._status = self._status, None
