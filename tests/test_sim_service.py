@@ -314,6 +314,13 @@ def test_contact_at_lift_off_is_not_the_landing():
     landing = touch(2.0)
     steps(2)
     assert loop.contact is landing
-    touch(3.0)  # later contacts do not replace the first landing
+    assert [c for c, _ in loop.drain_contacts()] == [landing]
+    touch(3.0)  # resting on the deck: no flight ended
     steps(2)
-    assert loop.contact is landing
+    w.on_deck, w.height_m = False, 2.0  # a second flight
+    steps(3)
+    second = touch(4.0)
+    steps(2)
+    assert loop.contact is landing, "the first flight-ending contact stays the contact"
+    assert [c for c, _ in loop.drain_contacts()] == [second], "every flight-ending contact is published once"
+    assert loop.counters["contacts_at_liftoff"] == 2 and loop.counters["contacts"] == 2

@@ -3,10 +3,10 @@
 - MAVLink 2 on TCP like ArduPilot SITL (default tcp:127.0.0.1:5760; several clients may connect);
 - one RTKLIB-like solution stream per rover antenna (llh with velocity, CRLF lines, no header, like rtkrcv's
   ``outstr1-type=tcpsvr``): the vehicle on 52001, the platform (deck) on 52002;
-- ground truth ``SimTruth`` on ``deckland/sim/truth`` at 20 Hz of simulated time, the first ``ContactEvent`` on
-  ``deckland/sim/contact`` (republished at 1 Hz for late subscribers) that ends a flight: contacts before the
-  vehicle's feet had cleared the deck by MIN_CLEARANCE_M since lift-off (a heaving deck catching the vehicle as it
-  lifts off) are logged and counted (``contacts_at_liftoff``), not published;
+- ground truth ``SimTruth`` on ``deckland/sim/truth`` at 20 Hz of simulated time; on ``deckland/sim/contact`` every
+  ``ContactEvent`` that ends a flight, once, when it happens, and the first of them again every second for late
+  subscribers. Contacts before the vehicle's feet had cleared the deck by MIN_CLEARANCE_M since lift-off (a heaving
+  deck catching the vehicle as it lifts off) are logged and counted (``contacts_at_liftoff``), not published;
 - the SimParams are live parameters (wind, sea state, ship speed, GNSS scenario, ...).
 
 The physics runs at a fixed step (``--rate-hz``) paced to the wall clock times ``--speed`` in its own thread, which
@@ -246,7 +246,8 @@ class LineServer:
 class SimLoop:
     """The simulation thread's work: fixed-step physics paced to the wall clock, MAVLink and GNSS sockets.
 
-    No zenoh here: the adapter drains :meth:`drain_truth` and reads :attr:`contact` from its own thread.
+    No zenoh here: the adapter drains :meth:`drain_truth` and :meth:`drain_contacts` from its own thread;
+    :attr:`contact` is the first flight-ending contact.
     Usable without the service (tests): ``loop.open(); threading.Thread(target=loop.run).start(); loop.stop()``.
     """
 
@@ -277,6 +278,7 @@ class SimLoop:
         self._new_params: SimParams | None = None
         self._stop = threading.Event()
         self.contact: Any = None
+        self._contacts_out: collections.deque[tuple[Any, float]] = collections.deque(maxlen=100)
         self._contacts_seen = 0
         self._clearance_m = 0.0
         self.latest: Any = None
@@ -402,10 +404,18 @@ class SimLoop:
             self._truth_next_s = max(self._truth_next_s + 1.0 / TRUTH_RATE_HZ, w.t_s)
         self._contacts(snap)
 
+    def drain_contacts(self) -> list[tuple[Any, float]]:
+        """(contact, unix0) of the flight-ending contacts since the last call (thread-safe)."""
+        out = []
+        while True:
+            try:
+                out.append(self._contacts_out.popleft())
+            except IndexError:
+                return out
+
     def _contacts(self, snap: Any) -> None:
-        """The first contact that ends a real flight: contacts before the feet had cleared the deck by
-        MIN_CLEARANCE_M since the last lift-off (the heaving deck catching the vehicle as it lifts off) are
-        counted and logged, not published."""
+        """Contacts that end a real flight; those before the feet had cleared the deck by MIN_CLEARANCE_M since
+        the last lift-off (the heaving deck catching the vehicle as it lifts off) are counted and logged only."""
         w = self.world
         contacts = getattr(w, "contacts", None)
         if contacts is None:
@@ -414,9 +424,11 @@ class SimLoop:
             ev = contacts[self._contacts_seen]
             self._contacts_seen += 1
             if self._clearance_m >= MIN_CLEARANCE_M:
+                self._contacts_out.append((ev, self.unix0))
+                self.counters["contacts"] += 1
+                self.log.info("contact: %s", ev)
                 if self.contact is None:
                     self.contact = ev
-                    self.log.info("contact: %s", ev)
             else:
                 self.counters["contacts_at_liftoff"] += 1
                 self.log.info("contact %.2f m after lift-off ignored: %s", self._clearance_m, ev)
@@ -495,7 +507,7 @@ def run(ctx: ServiceContext) -> int:
     truth_pub = svc.publisher(keys.sim_truth())
     contact_pub = svc.publisher(keys.sim_contact())
     thread = threading.Thread(target=loop.run, name="sim-loop", daemon=True)
-    state = {"contact_sent_s": -math.inf, "contact": None}
+    state: dict[str, Any] = {"contact_sent_s": -math.inf, "first": None}
     log.info("sim: seed %d, step %.1f Hz, speed x%.2f, wind %.1f m/s from %.0f deg, sea state %d, ship %.1f m/s %s",
              opts["seed"], opts["rate_hz"], opts["speed"], params.wind_mps, params.wind_from_deg, params.sea_state,
              params.ship_speed_mps, params.route)
@@ -503,14 +515,17 @@ def run(ctx: ServiceContext) -> int:
     def tick(now: float) -> None:
         for snap, unix0 in loop.drain_truth():
             truth_pub.put(sim_truth(snap, unix0, now))
-        if loop.contact is not None:
-            if state["contact"] is None:
-                state["contact"] = contact_event(loop.contact, loop.unix0, now)
-            if now - state["contact_sent_s"] >= CONTACT_REPUBLISH_S:
-                c = state["contact"]
-                contact_pub.put(ContactEvent(**{**{f: getattr(c, f) for f in ContactEvent.__struct_fields__},
-                                                "stamp_s": now}))
-                state["contact_sent_s"] = now
+        for ev, unix0 in loop.drain_contacts():
+            msg = contact_event(ev, unix0, now)
+            contact_pub.put(msg)
+            state["contact_sent_s"] = now
+            if state["first"] is None:
+                state["first"] = msg
+        first = state["first"]
+        if first is not None and now - state["contact_sent_s"] >= CONTACT_REPUBLISH_S:
+            contact_pub.put(ContactEvent(**{**{f: getattr(first, f) for f in ContactEvent.__struct_fields__},
+                                            "stamp_s": now}))
+            state["contact_sent_s"] = now
         try:
             counts = dict(loop.counters)
         except RuntimeError:  # the loop thread added a key while we copied: next tick
