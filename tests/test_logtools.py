@@ -211,3 +211,11 @@ def test_a_rotated_chain_reports_and_exports_as_one_log(tmp_path):
     t1 = {t.topic: t.columns for t in export.tables_of(one[0])}
     t2 = {t.topic: t.columns for t in export.tables_of(chain)}
     assert t1 == t2
+
+
+def test_restamp_shifts_only_the_stamps():
+    from deckland.services.recorder.replay import restamp
+
+    out = json.loads(restamp(b'{"stamp_s": 10.0, "sample_time_s": 9.5, "north_m": 10.0, "ok": true}', 100.0))
+    assert out == {"stamp_s": 110.0, "sample_time_s": 109.5, "north_m": 10.0, "ok": True}
+    assert restamp(b"[1, 2]", 5.0) == b"[1, 2]" and restamp(b"\x00", 5.0) == b"\x00"

@@ -415,6 +415,7 @@ def test_sigkill_loses_less_than_a_second(procs, zenoh_router, zsession, tmp_pat
     counter = [json.loads(m.data)["i"] for t, m in msgs if t == "deckland/test/counter"]
     assert counter == list(range(len(counter)))  # complete from the first one, no gap
     last_s = max(m.log_time for _, m in msgs) * 1e-9
+    print(f"kill -9: last recorded message {kill_s - last_s:.3f} s before the kill")
     assert kill_s - last_s < 1.0, f"lost {kill_s - last_s:.2f} s"
     assert any(t == keys.health("ground", "recorder") for t, _ in msgs)  # it records itself too
 
