@@ -40,7 +40,7 @@ def sol(t: float, n: float, e: float, d: float, vn=0.0, ve=0.0, vd=0.0, fix="fix
 
 
 def simulate(params: EstimatorParams | None = None, duration_s: float = 240.0, rate_hz: float = 10.0,
-             latency_s: float = 0.1, seed: int = 1):
+             latency_s: float = 0.1, seed: int = 1, with_velocity: bool = True):
     """Returns (estimator, rows); rows: (t, true n, e, down, vd, DeckState at t)."""
     rng = np.random.default_rng(seed)
     est = PlatformEstimator(params or EstimatorParams())
@@ -58,7 +58,7 @@ def simulate(params: EstimatorParams | None = None, duration_s: float = 240.0, r
             next_meas += 1.0 / rate_hz
             pending.append(sol(T0 + t, n + rng.normal(0, 0.015), e + rng.normal(0, 0.015),
                                MEAN_DOWN - h + rng.normal(0, 0.03), vn + rng.normal(0, 0.03),
-                               ve + rng.normal(0, 0.03), -hd + rng.normal(0, 0.05)))
+                               ve + rng.normal(0, 0.03), -hd + rng.normal(0, 0.05), vel=with_velocity))
         while pending and pending[0].sample_time_s + latency_s <= T0 + t + 1e-9:
             est.update(pending.pop(0))
         if t >= next_step - 1e-9:
@@ -169,6 +169,19 @@ def test_horizontal_tracks_through_turns_with_latency_compensation(track):
     assert np.all(np.abs(speed - SHIP_SPEED) < 0.3)
     hd_err = [abs((r[5].heading_rad - heading(r[0]) + math.pi) % (2 * math.pi) - math.pi) for r in rows]
     assert max(hd_err) < math.radians(5)
+
+
+def test_positions_only_solutions_still_give_lag_free_state():
+    """NMEA-like solutions without velocity: the filters derive the velocities themselves."""
+    est, rows = simulate(duration_s=150.0, with_velocity=False)
+    rows = [r for r in rows if r[0] > 60.0]
+    truth = np.array([r[3] for r in rows])
+    kf = np.array([r[5].down_m for r in rows])
+    vd_err = np.array([r[5].vd_mps - r[4] for r in rows])
+    hor = np.array([math.hypot(r[1] - r[5].north_m, r[2] - r[5].east_m) for r in rows])
+    assert best_lag_s(kf, truth) <= 0.08 and np.sqrt(np.mean((kf - truth) ** 2)) < 0.06
+    assert np.sqrt(np.mean(vd_err**2)) < 0.15
+    assert np.sqrt(np.mean(hor**2)) < 0.08 and all(abs(r[5].speed_mps - SHIP_SPEED) < 0.5 for r in rows)
 
 
 def test_heave_statistics_and_period(track):
