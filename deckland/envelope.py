@@ -180,7 +180,11 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     names = (args.compare.split(",") if args.compare else [args.profile or grid.get("profile") or "default"])
-    profiles = [load_profile(n.strip()) for n in names]
+    try:
+        profiles = [load_profile(n.strip()) for n in names]
+    except ValueError as exc:  # ProfileError: names the section and every refused value
+        print(f"deckland envelope: {exc}", file=sys.stderr)
+        return 2
     workers = args.workers or os.cpu_count() or 1
     tasks = [(prof, float(w), int(s), landing_seed(args.seed, w, s, k), deck_radius, timeout_s)
              for w in winds for s in seas for k in range(n_seeds) for prof in profiles]

@@ -35,12 +35,15 @@ Params class, so a profile can say exactly what a config file could.
 
 from __future__ import annotations
 
+import functools
+import json
 import math
 import zlib
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
+import msgspec
 import numpy as np
 
 from deckland.envelope_stats import LandingResult
@@ -72,7 +75,8 @@ ODOMETRY_RATE_HZ = 50.0
 class LockstepParams(Params, kw_only=True):
     """The ``[lockstep]`` table of a profile: the simulation and the operator's script (not a service's params)."""
 
-    physics_rate_hz: Float("Hz", 50.0, 1000.0, "World step rate (the sim service runs 200 Hz)") = 200.0
+    physics_rate_hz: Float("Hz", 50.0, 1000.0, "World step rate (the sim service runs 200 Hz; 100 Hz gives the same "
+                           "touchdowns within ~2 cm and ~0.02 m/s, see tests/test_lockstep.py)") = 100.0
     land_after_s: Float("s", 0.0, 600.0, "Land command this long after reaching the hover point "
                         "(deckland sil --land-after)") = 5.0
     hover_height_tolerance_m: Float("m", 0.1, 10.0, "Hover point: |height above deck - hover height| below this") = 1.0
@@ -110,7 +114,7 @@ class Built:
     fsm: FsmParams
     estimator: EstimatorParams
     gateway: GatewayParams
-    sim: dict[str, Any]
+    sim_base: SimParams
     lockstep: LockstepParams
 
 
@@ -139,8 +143,13 @@ def validate_profile(profile: dict[str, Any]) -> Built:
             problems.append(f"[{name}] " + "; ".join(f"{k}: {v}" for k, v in exc.errors.items()))
     if problems:
         raise ProfileError(f"profile {profile.get('name', '?')!r}: " + " | ".join(problems))
-    return Built(name=str(profile.get("name", "custom")), sim=dict(profile.get("sim", {})),
+    return Built(name=str(profile.get("name", "custom")), sim_base=built["sim"],
                  **{k: v for k, v in built.items() if k != "sim"})
+
+
+@functools.lru_cache(maxsize=16)
+def _validated(text: str) -> Built:
+    return validate_profile(json.loads(text))
 
 
 def wind_direction_deg(seed: int) -> float:
@@ -182,11 +191,12 @@ class Lockstep:
         b = built
         ls = b.lockstep
         self.built, self.seed, self.timeout_s = b, seed, timeout_s
-        sim_values = dict(b.sim)
-        sim_values.update(wind_mps=float(wind_mps), wind_from_deg=float(wind_from_deg) % 360.0,
+        sim_values = dict(wind_mps=float(wind_mps), wind_from_deg=float(wind_from_deg) % 360.0,
                           sea_state=int(sea_state), ship_speed_mps=ls.ship_speed_mps, route=ls.route,
                           gusts=ls.gusts, turbulence=ls.turbulence, deck_radius_m=float(deck_radius_m))
-        self.sim_params = load(SimParams, sim_values)
+        # the profile's [sim] table was validated once (validate_profile); the weather is checked here, cheaply
+        # (msgspec.convert checks every range without building the parameter definitions again)
+        self.sim_params = msgspec.convert({**msgspec.structs.asdict(b.sim_base), **sim_values}, SimParams)
         self.world = World(self.sim_params, seed)
         self.dt_s = 1.0 / ls.physics_rate_hz
         sp = self.sim_params
@@ -422,7 +432,7 @@ def fly_landing(profile: dict[str, Any] | Built, *, wind_mps: float, sea_state: 
 
     ``wind_from_deg`` None: drawn from the seed (:func:`wind_direction_deg`). ``keep``: a list that receives the
     :class:`Lockstep` (its ``trace``, ``world`` and cores) for tests and diagnostics."""
-    built = profile if isinstance(profile, Built) else validate_profile(profile)
+    built = profile if isinstance(profile, Built) else _validated(json.dumps(profile, sort_keys=True, default=str))
     wdir = wind_direction_deg(seed) if wind_from_deg is None else float(wind_from_deg)
     ls = Lockstep(built, wind_mps=wind_mps, wind_from_deg=wdir, sea_state=sea_state, seed=seed,
                   deck_radius_m=deck_radius_m, timeout_s=timeout_s)

@@ -1,0 +1,123 @@
+"""Lockstep landings (deckland/lockstep.py): determinism, profiles and their validation, the thesis's defects,
+the physics step. Each landing is ~50 simulated seconds (~1 s of CPU)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from deckland.envelope import PROFILE_DIR, load_profile
+from deckland.lockstep import ProfileError, fly_landing, validate_profile, wind_direction_deg
+
+
+def _states(keep) -> list[str]:
+    return [s for _, s, _ in keep[0].trace.states]
+
+
+def test_same_seed_gives_identical_results_and_a_landing():
+    prof = load_profile("default")
+    a = fly_landing(prof, wind_mps=4.0, sea_state=2, seed=11, timeout_s=150.0)
+    b = fly_landing(prof, wind_mps=4.0, sea_state=2, seed=11, timeout_s=150.0)
+    assert a == b
+    assert a.outcome == "landed", a
+    assert a.touchdown_error_m is not None and a.touchdown_error_m < 0.5
+    assert 0.0 < a.touchdown_rel_vz_mps < 1.0
+    assert a.time_to_land_s is not None and 5.0 < a.time_to_land_s < a.sim_seconds
+    assert a.wind_from_deg == pytest.approx(wind_direction_deg(11))
+    c = fly_landing(prof, wind_mps=4.0, sea_state=2, seed=12, timeout_s=150.0)
+    assert c.touchdown_error_m != a.touchdown_error_m  # another seed, another world
+
+
+def test_shipped_profiles_validate():
+    names = sorted(p.stem for p in PROFILE_DIR.glob("*.toml"))
+    assert {"default", "thesis-2019"} <= set(names)
+    for n in names:
+        built = validate_profile(load_profile(n))
+        assert built.name == n
+
+
+@pytest.mark.parametrize("profile, words", [
+    ({"fsm": {"touchdown_speed": 0.1}}, ["[fsm]", "touchdown_speed", "unknown parameter"]),
+    ({"controller": {"kp_alt": 99.0}}, ["[controller]", "kp_alt", "99.0", "[0.0, 10.0]"]),
+    ({"fms": {"max_retries": 2}}, ["unknown section", "fms"]),
+    ({"sim": {"wind_mps": 3.0}}, ["[sim]", "wind_mps", "set by the sweep"]),
+    ({"lockstep": {"physics_rate_hz": 5.0}}, ["[lockstep]", "physics_rate_hz"]),
+    ({"fsm": {"small_cylinder_top_m": 20.0}}, ["[fsm]", "small_cylinder_top_m", "20.0"]),
+])
+def test_bad_profiles_are_refused_with_a_message(profile, words):
+    with pytest.raises(ProfileError) as exc:
+        validate_profile({"name": "bad", **profile})
+    for w in words:
+        assert w in str(exc.value), str(exc.value)
+
+
+def test_load_profile_refuses_an_unknown_name(tmp_path):
+    with pytest.raises(SystemExit, match="unknown profile 'nope'.*default"):
+        load_profile("nope")
+    p = tmp_path / "mine.toml"
+    p.write_text("[fsm]\nmax_retries = 99\n")
+    with pytest.raises(ProfileError, match="max_retries"):
+        load_profile(str(p))
+
+
+def test_thesis_jumps_from_descent_to_touchdown_default_holds_in_final():
+    """Defect (b): with the thesis's rules a permission earned during DESCENT takes it to TOUCHDOWN at 4 m."""
+    keep: list = []
+    r = fly_landing(load_profile("thesis-2019"), wind_mps=4.0, sea_state=2, seed=1, keep=keep)
+    tr = keep[0].trace.states
+    i = next(k for k, s in enumerate(tr) if s[1] == "FINAL")
+    assert tr[i + 1][1] == "TOUCHDOWN" and tr[i + 1][0] == pytest.approx(tr[i][0]), tr
+    assert r.outcome in ("landed", "hard_landing", "missed_deck"), r
+    keep = []
+    fly_landing(load_profile("default"), wind_mps=4.0, sea_state=2, seed=1, keep=keep)
+    tr = keep[0].trace.states
+    i = next(k for k, s in enumerate(tr) if s[1] == "FINAL")
+    assert tr[i + 1][1] == "TOUCHDOWN" and tr[i + 1][0] - tr[i][0] >= 2.0, tr  # descend to 2 m, hold 2 s
+
+
+def test_thesis_loops_hover_descent_without_end_default_gives_up():
+    """Defect (a): an error that stays above the large cylinder's radius loops 1<->2 with no end of retries
+    (a 0.3 m cylinder left for 0.5 s stands in for the field test's wind); deckland gives up after max_retries."""
+    thesis = load_profile("thesis-2019")
+    tight = {"large_cylinder_radius_m": 0.3, "small_cylinder_radius_m": 0.3, "outside_large_timeout_s": 0.5}
+    thesis["fsm"] = {**thesis["fsm"], **tight}
+    keep: list = []
+    r = fly_landing(thesis, wind_mps=8.0, sea_state=2, seed=3, timeout_s=90.0, keep=keep)
+    states = _states(keep)
+    after = states[states.index("DESCENT"):]
+    loops = sum(1 for a, b in zip(after, after[1:], strict=False) if (a, b) == ("DESCENT", "HOVER"))
+    assert loops > 3, states  # more go-arounds than any max_retries of deckland's default
+    assert not any("gave up" in why for _, _, why in keep[0].trace.states)
+    assert r.retries > 3, r  # counted, but never the end of the attempt
+    default = load_profile("default")
+    # deckland tracks within 0.3 m in this wind: make its landings fail another way (no permission in time)
+    default["fsm"] = {"final_timeout_s": 5.0, "max_closing_speed_mps": 0.1}
+    keep = []
+    r = fly_landing(default, wind_mps=8.0, sea_state=2, seed=3, timeout_s=200.0, keep=keep)
+    assert r.outcome == "aborted" and r.retries == 3, (r, keep[0].trace.states)
+    assert any("gave up" in why for _, _, why in keep[0].trace.states)
+
+
+def test_touchdown_is_the_first_contact_after_the_land_command():
+    keep: list = []
+    r = fly_landing(load_profile("default"), wind_mps=0.0, sea_state=4, seed=5, keep=keep)
+    ls = keep[0]
+    assert ls.trace.land_s is not None
+    first_after = ls.world.contacts[ls.trace.contacts_before_land]
+    assert first_after.sim_time_s >= ls.trace.land_s
+    assert r.touchdown_error_m == first_after.touchdown_error_m
+    assert r.time_to_land_s == pytest.approx(first_after.sim_time_s - ls.trace.land_s)
+
+
+def test_coarser_physics_step_gives_the_same_touchdown():
+    """The default 100 Hz physics against the sim service's 200 Hz on one windy, wavy landing."""
+    prof = load_profile("default")
+    fine = fly_landing({**prof, "lockstep": {**prof.get("lockstep", {}), "physics_rate_hz": 200.0}},
+                       wind_mps=8.0, sea_state=4, seed=2)
+    coarse = fly_landing({**prof, "lockstep": {**prof.get("lockstep", {}), "physics_rate_hz": 100.0}},
+                         wind_mps=8.0, sea_state=4, seed=2)
+    assert fine.outcome == coarse.outcome == "landed"
+    assert math.dist([fine.touchdown_error_m], [coarse.touchdown_error_m]) < 0.05
+    assert abs(fine.touchdown_rel_vz_mps - coarse.touchdown_rel_vz_mps) < 0.05
+    assert abs(fine.time_to_land_s - coarse.time_to_land_s) < 0.5
