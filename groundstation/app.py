@@ -53,6 +53,7 @@ from .state import (
     Cylinders,
     History,
     Store,
+    banner_html,
     cylinders_from,
     history_row,
     rows_to_html,
@@ -174,6 +175,7 @@ class GroundStation:
         gui.set_panel_label(f"deckland - {self.vehicle}")
         self.scene = ScenePanel(self.server, self.params, ground_image)
         with gui.add_folder("Commands", expand_by_default=True):
+            self.banner: viser.GuiHtmlHandle = gui.add_html("")
             self.commands = CommandPanel(gui, self.send_command, self.enqueue_ui)
             self.events: viser.GuiHtmlHandle = gui.add_html("")
         with gui.add_folder("Status", expand_by_default=True):
@@ -267,6 +269,7 @@ class GroundStation:
                 inputs.deck_radius_m = float(r)
         with self.server.atomic():
             self.scene.update(inputs, self.vehicle, now)
+            self._set_html("banner", self.banner, banner_html(snap, now, stale))
             self._set_html("status", self.status, rows_to_html(status_rows(snap, self.vehicle, now, stale)))
             self._set_html("services", self.services, rows_to_html(service_rows(snap, now)))
             self._set_html("events", self.events, self._events_html())

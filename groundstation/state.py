@@ -449,3 +449,22 @@ def _fmt(v: Any) -> str:
     if isinstance(v, float):
         return f"{v:.6g}"
     return str(v)
+
+
+def banner_html(snap: Snapshot, now: float, stale_s: float) -> str:
+    """The big line at the top: FSM state, height above the deck, horizontal error (or STALE / no data)."""
+    item = snap.latest.get(FSM)
+    if item is None:
+        text, colour, sub = "NO FSM DATA", "#7a7a7a", "waiting for the fsm"
+    elif now - item.recv_s > stale_s:
+        text, colour, sub = "FSM STALE", "#7a7a7a", f"last state {now - item.recv_s:.1f} s ago"
+    else:
+        fs: FsmState = item.msg
+        colour = {"ABORT": "#b26a00", "FAILSAFE": "#c62828", "LANDED": "#1b7f3b", "TOUCHDOWN": "#1e5ac8",
+                  "FINAL": "#1e5ac8", "DESCENT": "#1e5ac8"}.get(fs.state, "#333")
+        text = fs.state
+        sub = (f"{fs.height_above_deck_m:.1f} m above deck, {fs.horizontal_error_m:.2f} m off centre, "
+               f"permission {'YES' if fs.land_permission else 'no'}")
+    return (f'<div id="fsm-banner" style="border-left:6px solid {colour};padding:2px 8px;margin:2px 0 6px">'
+            f'<div style="font-size:1.5em;font-weight:700;color:{colour};letter-spacing:0.5px">{html.escape(text)}</div>'
+            f'<div style="font-size:0.8em;opacity:0.8">{html.escape(sub)}</div></div>')

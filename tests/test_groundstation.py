@@ -194,3 +194,14 @@ def test_scene_panel_with_ground_image_and_inputs(tmp_path):
         assert tuple(sp.world.position) == (0.0, 0.0, 0.0)
     finally:
         server.stop()
+
+
+def test_banner_states():
+    from deckland.groundstation.state import banner_html
+
+    st = Store()
+    assert "NO FSM DATA" in banner_html(st.snapshot(), 0.0, 1.0)
+    st.put(FSM, fsm(10.0, "FINAL", land_permission=True), 10.0)
+    b = banner_html(st.snapshot(), 10.2, 1.0)
+    assert "FINAL" in b and "permission YES" in b
+    assert "FSM STALE" in banner_html(st.snapshot(), 12.0, 1.0) and "FINAL" not in banner_html(st.snapshot(), 12.0, 1.0)

@@ -265,3 +265,27 @@ def test_synthetic_scene_screenshot(browser, procs, zenoh_router, tmp_path_facto
     out = Path(tmp_path_factory.mktemp("artefacts")) / "groundstation_synthetic.png"
     page.screenshot(path=str(out))
     assert out.stat().st_size > 10000
+
+
+def test_params_found_by_query_alone(browser, procs, zenoh_router, zsession):
+    """A service that only answers the query (never publishes ParamState) still gets its form."""
+    from deckland.shared.messages import ParamState
+    from deckland.shared.params import definitions
+
+    def answer(query) -> None:
+        now = time.time()
+        query.reply(keys.params(VEHICLE, "queried"), encode(ParamState(
+            stamp_s=now, sample_time_s=now, service="queried", scope=VEHICLE, revision=7,
+            values={"kp_z": 3.5, "hover_height_m": 15.0}, definitions=definitions(TunedParams))))
+
+    qbl = zsession.declare_queryable(keys.params(VEHICLE, "queried"), answer)
+    try:
+        port = free_port()
+        start_groundstation(procs, zenoh_router, port)
+        page = open_page(browser, f"http://127.0.0.1:{port}")
+        page.get_by_text("queried (hexa1)", exact=True).and_(page.locator(":not(td)")).click()
+        kp = page.get_by_label("kp_z [1/s]")
+        kp.wait_for(timeout=10000)
+        assert float(kp.input_value()) == pytest.approx(3.5)
+    finally:
+        qbl.undeclare()
