@@ -6,7 +6,7 @@ from deckland.shared.params import Bool, Float, Int, Params, Text
 
 
 class RecorderParams(Params, kw_only=True):
-    key_filter: Text("Zenoh key expression the recorder subscribes to") = "deckland/**"
+    key_filter: Text("Zenoh key expression the recorder subscribes to (read at start)") = "deckland/**"
     max_file_size_mb: Float("MB", 0.01, 100000.0, "Rotate to a new file when the current one reaches this size") = 512.0
     max_file_duration_s: Float("s", 1.0, 86400.0, "Rotate to a new file when the current one is this old") = 3600.0
     flush_period_s: Float("s", 0.05, 5.0,
