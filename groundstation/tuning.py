@@ -62,6 +62,7 @@ class ServiceTuning:
         self._inflight: str | None = None
         self._sent: dict[str, Value] = {}
         self._last_result_s = 0.0
+        self._edited_text = ""
         self._inflight_s = 0.0
         self.defs = {d.name: d for d in state.definitions}
         self.reported: dict[str, Value] = dict(state.values)
@@ -154,6 +155,13 @@ class ServiceTuning:
         if self._inflight is not None and now - self._inflight_s > 3.0:
             self._inflight = None
             self.status.content = self._status_html("no answer from the service after 3 s", "bad")
+        with self._lock:
+            edited = sorted(k for k, v in self._pending.items() if v != self.reported.get(k))
+        text = f"edited, not applied yet: {', '.join(edited)}" if edited else ""
+        if text != self._edited_text and self._inflight is None:
+            self._edited_text = text
+            if text:
+                self.status.content = self._status_html(text, "warn")
 
     def set_visible(self, visible: bool) -> None:
         self.folder.visible = visible
@@ -174,7 +182,7 @@ class ServiceTuning:
             h.value = value
 
     def _status_html(self, text: str, level: str) -> str:
-        colour = {"ok": "#1b7f3b", "bad": "#c62828"}.get(level, "#7a7a7a")
+        colour = {"ok": "#1b7f3b", "bad": "#c62828", "warn": "#b26a00"}.get(level, "#7a7a7a")
         return (f'<div class="param-status" data-service="{html.escape(self.service)}" data-level="{level}" '
                 f'style="font-size:0.8em;color:{colour}">{html.escape(text)}</div>')
 
