@@ -429,3 +429,20 @@ def test_takeoff_climbs_and_velocity_moves_only_in_guided(real_sim):
     assert t_sp + 3000 < stopped.time_boot_ms < t_sp + 7000, (t_sp, vars(stopped))
     tgt = recv(m, "POSITION_TARGET_LOCAL_NED")
     assert abs(tgt.vx) < 0.05 and abs(tgt.vy) < 0.05
+
+
+def test_request_data_stream_sets_a_group_rate(fake_sim):
+    m = fake_sim.connect()
+    recv(m, "HEARTBEAT")
+    m.mav.request_data_stream_send(1, 1, 6, 20, 1)  # POSITION at 20 Hz
+    time.sleep(0.3)
+    while m.recv_match(type="GLOBAL_POSITION_INT", blocking=False) is not None:
+        pass
+    t = [recv(m, "GLOBAL_POSITION_INT").time_boot_ms for _ in range(11)]
+    assert (t[-1] - t[0]) / 10 == pytest.approx(50.0, abs=3)
+    m.mav.request_data_stream_send(1, 1, 6, 0, 0)  # stop
+    time.sleep(0.3)
+    while m.recv_match(type="LOCAL_POSITION_NED", blocking=False) is not None:
+        pass
+    assert m.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.6) is None
+    recv(m, "ATTITUDE")  # other groups untouched

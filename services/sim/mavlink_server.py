@@ -13,7 +13,9 @@ Behaviour follows the measurements of a real ArduCopter 4.7 SITL (``shared/refer
 - STATUSTEXTs from the model ("Arming motors", refusals) go to every client;
 - streams per client, scheduled on the vehicle's time_boot_ms: HEARTBEAT 1 Hz, ATTITUDE, LOCAL_POSITION_NED,
   GLOBAL_POSITION_INT 4 Hz, SYS_STATUS, EXTENDED_SYS_STATE, POSITION_TARGET_LOCAL_NED 2 Hz by default,
-  each changeable with SET_MESSAGE_INTERVAL (per connection, like a link's rates in ArduPilot).
+  each changeable with SET_MESSAGE_INTERVAL (per connection, like a link's rates in ArduPilot) or with the legacy
+  REQUEST_DATA_STREAM (groups EXTENDED_STATUS, POSITION, EXTRA1, ALL; no ACK, like ArduPilot).
+  Not served: parameters (PARAM_*), missions, TIMESYNC, RC.
 
 Several clients may be connected; each has its own pymavlink ``MAVLink`` object (own sequence numbers, own parser
 with ``robust_parsing``). Garbage bytes, bad CRCs and unknown messages are counted in ``counters``, never fatal.
@@ -66,6 +68,12 @@ DEFAULT_RATES_HZ: dict[int, float] = {
 }
 #: messages that SET_MESSAGE_INTERVAL / REQUEST_MESSAGE accept
 STREAMABLE = set(DEFAULT_RATES_HZ) | {MSG_HOME_POSITION}
+#: legacy REQUEST_DATA_STREAM groups (ArduCopter's SRx_ groups) -> our messages in them
+DATA_STREAMS: dict[int, tuple[int, ...]] = {
+    MAV.MAV_DATA_STREAM_EXTENDED_STATUS: (MSG_SYS_STATUS, MSG_EXTENDED_SYS_STATE, MSG_POSITION_TARGET_LOCAL_NED),
+    MAV.MAV_DATA_STREAM_POSITION: (MSG_LOCAL_POSITION_NED, MSG_GLOBAL_POSITION_INT),
+    MAV.MAV_DATA_STREAM_EXTRA1: (MSG_ATTITUDE,),
+}
 REQUESTABLE = set(DEFAULT_RATES_HZ) | {MSG_HOME_POSITION, MSG_AUTOPILOT_VERSION}
 
 _SENSORS = (MAV.MAV_SYS_STATUS_SENSOR_3D_GYRO | MAV.MAV_SYS_STATUS_SENSOR_3D_ACCEL | MAV.MAV_SYS_STATUS_SENSOR_3D_MAG
@@ -302,6 +310,11 @@ class MavlinkServer:
             result, text = self._set_mode(msg.base_mode, msg.custom_mode)
             self._ack(c, msg, MAV.MAVLINK_MSG_ID_SET_MODE, result)
             self._queue_text(result, text)
+        elif mtype == "REQUEST_DATA_STREAM":
+            if not self._for_us(msg.target_system, msg.target_component):
+                self.counters["mavlink_other_target"] += 1
+                return
+            self._data_stream(c, msg.req_stream_id, msg.req_message_rate, msg.start_stop)
         elif mtype == "SET_POSITION_TARGET_LOCAL_NED":
             if msg.target_system != SYSID:
                 self.counters["mavlink_other_target"] += 1
@@ -384,6 +397,20 @@ class MavlinkServer:
             c.period_ms[mid] = max(interval_us / 1000.0, 1.0)
         c.next_ms.pop(mid, None)  # restart the schedule now
         return MAV.MAV_RESULT_ACCEPTED
+
+    def _data_stream(self, c: _Client, stream_id: int, rate_hz: int, start: int) -> None:
+        """Legacy REQUEST_DATA_STREAM (no ACK, as ArduPilot): a group's rate; 0 Hz or stop disables it."""
+        if stream_id == MAV.MAV_DATA_STREAM_ALL:
+            groups = list(DATA_STREAMS.values())
+        elif stream_id in DATA_STREAMS:
+            groups = [DATA_STREAMS[stream_id]]
+        else:
+            self.counters["mavlink_unsupported_stream"] += 1
+            return
+        for group in groups:
+            for mid in group:
+                c.period_ms[mid] = 1000.0 / rate_hz if start and rate_hz > 0 else None
+                c.next_ms.pop(mid, None)
 
     # ------------------------------------------------------------------ output
     def _broadcast_text(self, severity: int, text: str) -> None:
