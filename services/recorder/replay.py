@@ -36,13 +36,31 @@ def restamp(data: bytes, offset_s: float) -> bytes:
     return json.dumps(obj, separators=(",", ":")).encode()
 
 
+def declare_publishers(session: Any, topics: list[str], settle_s: float = 1.0) -> dict[str, Any]:
+    """Declare one publisher per topic (congestion control BLOCK: a replay must not drop), then wait until the
+    subscribers' routes reached this new session (a publisher matches) or ``settle_s`` passed, so the first
+    messages are not put into the void."""
+    import zenoh
+
+    pubs = {t: session.declare_publisher(t, congestion_control=zenoh.CongestionControl.BLOCK) for t in topics}
+    deadline = time.monotonic() + settle_s
+    while time.monotonic() < deadline:
+        if any(p.matching_status.matching for p in pubs.values()):
+            time.sleep(0.1)  # the other routes arrive together
+            break
+        time.sleep(0.02)
+    return pubs
+
+
 def replay(session: Any, msgs: list[LogMessage], speed: float = 1.0, restamp_stamps: bool = False,
-           stop: threading.Event | None = None) -> int:
-    """Publish ``msgs`` (sorted by log time) with their timing; returns the number published."""
+           stop: threading.Event | None = None, settle_s: float = 1.0) -> int:
+    """Publish ``msgs`` (sorted by log time) with their timing; returns the number published.
+    ``invalid/...`` channels (payloads that failed their schema when recorded) are not replayed."""
+    msgs = [m for m in msgs if not m.topic.startswith("invalid/")]
     if not msgs:
         return 0
     stop = stop or threading.Event()
-    pubs: dict[str, Any] = {}
+    pubs = declare_publishers(session, sorted({m.topic for m in msgs}), settle_s)
     t_log0 = msgs[0].log_time_ns
     wall0 = time.time()
     mono0 = time.monotonic()
@@ -50,16 +68,11 @@ def replay(session: Any, msgs: list[LogMessage], speed: float = 1.0, restamp_sta
     n = 0
     try:
         for m in msgs:
-            if m.topic.startswith("invalid/"):
-                continue  # payloads that failed their schema when recorded
             due = mono0 + (m.log_time_ns - t_log0) * 1e-9 / speed
             delay = due - time.monotonic()
             if delay > 0 and stop.wait(delay):
                 break
-            pub = pubs.get(m.topic)
-            if pub is None:
-                pub = pubs[m.topic] = session.declare_publisher(m.topic)
-            pub.put(restamp(m.data, offset) if restamp_stamps else m.data)
+            pubs[m.topic].put(restamp(m.data, offset) if restamp_stamps else m.data)
             n += 1
     finally:
         for pub in pubs.values():
