@@ -263,6 +263,13 @@ def test_unknown_command_is_unsupported(fake_sim):
     assert ack.result == 3
     ack, _ = command(m, 176, 0, GUIDED)  # no custom-mode flag
     assert ack.result == 2
+    nan = float("nan")
+    ack, _ = command(m, 176, 1, nan)  # malformed values are refused, not fatal
+    assert ack.result == 2
+    ack, _ = command(m, 511, nan, nan)
+    assert ack.result == 2
+    ack, _ = command(m, 400, 1, nan)
+    assert ack.result == 0
 
 
 def test_set_message_interval_changes_rate(fake_sim):

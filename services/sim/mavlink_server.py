@@ -330,8 +330,8 @@ class MavlinkServer:
             self.counters[f"mavlink_ignored:{mtype}"] += 1
 
     def _set_mode(self, base_mode: float, custom_mode: float) -> tuple[int, str | None]:
-        if int(base_mode) & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            return self.autopilot.set_mode(int(custom_mode))
+        if _int(base_mode, 0) & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED and _int(custom_mode) >= 0:
+            return self.autopilot.set_mode(_int(custom_mode))
         return MAV.MAV_RESULT_DENIED, None
 
     def _ack(self, c: _Client, msg: Any, command: int, result: int) -> None:
@@ -353,9 +353,9 @@ class MavlinkServer:
         after: Callable[[], None] | None = None
         if cmd == MAV.MAV_CMD_COMPONENT_ARM_DISARM:
             if p[0] == 1.0:
-                result, text = self.autopilot.arm(True, force=int(p[1]) == FORCE_ARM_MAGIC)
+                result, text = self.autopilot.arm(True, force=_int(p[1]) == FORCE_ARM_MAGIC)
             elif p[0] == 0.0:
-                result, text = self.autopilot.arm(False, force=int(p[1]) == FORCE_DISARM_MAGIC)
+                result, text = self.autopilot.arm(False, force=_int(p[1]) == FORCE_DISARM_MAGIC)
             else:
                 result = MAV.MAV_RESULT_UNSUPPORTED
         elif cmd == MAV.MAV_CMD_NAV_TAKEOFF:
@@ -363,9 +363,9 @@ class MavlinkServer:
         elif cmd == MAV.MAV_CMD_DO_SET_MODE:
             result, text = self._set_mode(p[0], p[1])
         elif cmd == MAV.MAV_CMD_SET_MESSAGE_INTERVAL:
-            result = self._set_interval(c, int(p[0]), p[1])
+            result = self._set_interval(c, _int(p[0]), p[1]) if math.isfinite(p[1]) else MAV.MAV_RESULT_DENIED
         elif cmd == MAV.MAV_CMD_REQUEST_MESSAGE:
-            mid = int(p[0])
+            mid = _int(p[0])
             if mid in REQUESTABLE and self._snap is not None:
                 result = MAV.MAV_RESULT_ACCEPTED
                 after = lambda: self._send_one(c, mid, self._snap)  # noqa: E731
@@ -499,6 +499,11 @@ class MavlinkServer:
             version = (4 << 24) | (7 << 16) | (0 << 8) | 0  # 4.7.0 dev
             return mav.autopilot_version_encode(caps, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0)
         return None
+
+
+def _int(v: float, default: int = -1) -> int:
+    """A MAVLink float parameter as an integer; ``default`` for NaN/inf (never raises)."""
+    return int(v) if math.isfinite(v) else default
 
 
 def _wrap_pi(a: float) -> float:
