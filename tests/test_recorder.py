@@ -393,6 +393,7 @@ def test_sigkill_loses_less_than_a_second(procs, zenoh_router, zsession, tmp_pat
     p = _recorder(procs, zenoh_router, out, "--param", "flush_period_s=0.5")
     wait_for(lambda: any(h.status == "ok" for _, h in health), 20, what="recorder health ok")
     pub = zsession.declare_publisher("deckland/test/counter")
+    wait_for(lambda: pub.matching_status.matching, 10, what="the recorder's subscription to reach us")
     t_end = time.time() + 3.0
     i = 0
     while time.time() < t_end:
@@ -427,6 +428,7 @@ def test_write_error_is_reported_on_health_and_the_recorder_keeps_running(procs,
     _recorder(procs, zenoh_router, out, "--param", "flush_period_s=0.2", "--param", "retry_period_s=0.5")
     wait_for(lambda: any(h.status == "ok" for _, h in health), 20, what="recorder health ok")
     pub = zsession.declare_publisher("deckland/test/counter")
+    wait_for(lambda: pub.matching_status.matching, 10, what="the recorder's subscription to reach us")
     stop = threading.Event()
 
     def feed():
