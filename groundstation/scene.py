@@ -17,7 +17,8 @@ from .state import Cylinders, SceneInputs, Trail
 
 log = logging.getLogger("deckland.groundstation.scene")
 
-VEHICLE_COLOUR = (30, 90, 200)
+VEHICLE_COLOUR = (25, 25, 35)
+TRAIL_COLOUR = (30, 90, 200)
 DECK_COLOUR = (240, 170, 30)
 HULL_COLOUR = (120, 125, 135)
 
@@ -128,6 +129,10 @@ class ScenePanel:
         self.vehicle_label: viser.LabelHandle = sc.add_label(
             "/world/vehicle_label", "vehicle", position=(0.0, 0.0, 0.0), anchor="bottom-center",
             font_screen_scale=0.9, visible=False)
+        # drop line from the vehicle to the deck's height: depth cue for the operator
+        self.drop_line: viser.LineSegmentsHandle = sc.add_line_segments(
+            "/world/vehicle_drop", np.zeros((1, 2, 3), np.float32), (90, 90, 110), thickness=1.0,
+            thickness_units="screen", visible=False)
         self.vel_arrow: viser.ArrowsHandle = sc.add_arrows(
             "/world/velocity_command", np.zeros((1, 2, 3), np.float32), (230, 30, 160), shaft_radius=0.05,
             head_radius=0.14, head_length=0.3, visible=False)
@@ -137,7 +142,7 @@ class ScenePanel:
         self.wind_label: viser.LabelHandle = sc.add_label("/world/wind_label", "wind", visible=False,
                                                           font_screen_scale=0.7)
         self.vehicle_trail_line: viser.LineSegmentsHandle = sc.add_line_segments(
-            "/world/vehicle_trail", np.zeros((1, 2, 3), np.float32), VEHICLE_COLOUR, thickness=2.0,
+            "/world/vehicle_trail", np.zeros((1, 2, 3), np.float32), TRAIL_COLOUR, thickness=2.0,
             thickness_units="screen", visible=False)
         self.deck_trail_line: viser.LineSegmentsHandle = sc.add_line_segments(
             "/world/deck_trail", np.zeros((1, 2, 3), np.float32), DECK_COLOUR, thickness=2.0,
@@ -180,7 +185,7 @@ class ScenePanel:
             tip = (arm * math.cos(a), arm * math.sin(a), 0.0)
             segs.append(((0.0, 0.0, 0.0), tip))
             sc.add_cylinder(f"/world/vehicle/rotor{k}", radius=0.2, height=0.02,
-                            color=(220, 40, 40) if k in (0, 5) else (40, 40, 40), opacity=0.8,
+                            color=(230, 40, 40) if k in (0, 5) else (245, 245, 245), opacity=0.9,
                             position=(tip[0], tip[1], -0.06))
         sc.add_line_segments("/world/vehicle/arms", np.array(segs, np.float32), (40, 40, 40), thickness=0.04)
 
@@ -232,6 +237,9 @@ class ScenePanel:
             self.vehicle_label.position = (vpos[0], vpos[1], vpos[2] + 1.2)
             self.vehicle_label.text = f"{vehicle_name} ({v.source})"
             self._trail_dirty |= self.vehicle_trail.add(now, v.north_m, v.east_m, v.down_m)
+            if d is not None:
+                deck_z = -d.down_m
+                self.drop_line.points = np.array([[vpos, (vpos[0], vpos[1], deck_z)]], np.float32)
             if inp.vel_cmd_ned_mps is not None:
                 tip = np.add(vpos, ned_to_scene(*inp.vel_cmd_ned_mps))
                 self.vel_arrow.points = np.array([[vpos, tip]], np.float32)
@@ -243,6 +251,7 @@ class ScenePanel:
                 self.wind_label.position = tuple(base + np.array([0.0, 0.0, 0.5]))
                 self.wind_label.text = f"wind {speed:.1f} m/s"
         self.vehicle.visible = self.vehicle_label.visible = v is not None
+        self.drop_line.visible = v is not None and d is not None
         self.vel_arrow.visible = v is not None and inp.vel_cmd_ned_mps is not None
         self.wind_arrow.visible = self.wind_label.visible = v is not None and inp.wind_ned_mps is not None
         # trails are the heaviest messages: at most 2 Hz
