@@ -219,3 +219,23 @@ def test_restamp_shifts_only_the_stamps():
     out = json.loads(restamp(b'{"stamp_s": 10.0, "sample_time_s": 9.5, "north_m": 10.0, "ok": true}', 100.0))
     assert out == {"stamp_s": 110.0, "sample_time_s": 109.5, "north_m": 10.0, "ok": True}
     assert restamp(b"[1, 2]", 5.0) == b"[1, 2]" and restamp(b"\x00", 5.0) == b"\x00"
+
+
+@pytest.mark.process
+def test_replay_leaves_command_topics_out_unless_asked(zenoh_router, zsession, tmp_path):
+    L = Landing(land_command_t=0.2, permission_t=0.3, descent_t=0.5, final_t=1.0, touchdown_t=1.2, contact_t=1.3,
+                landed_t=1.4, duration_s=1.5)
+    path = write_log(synthetic_landing(T0, L=L), tmp_path / "logs").files[0]
+    cmd = keys.fsm_command("hexa1")
+    assert any(m.topic == cmd for m in read_log(path).messages)
+    for extra, expect in (([], False), (["--include-commands"], True)):
+        got: list[str] = []
+        sub = zsession.declare_subscriber("deckland/**", lambda s: got.append(str(s.key_expr)))  # noqa: B023
+        r = subprocess.run([sys.executable, "-m", "deckland", "replay", str(path), "--connect", zenoh_router,
+                            "--speed", "5", "--log-level", "warning", *extra],
+                           capture_output=True, text=True, timeout=60)
+        assert r.returncode == 0, r.stderr
+        time.sleep(0.3)
+        sub.undeclare()
+        assert keys.sim_truth() in got
+        assert (cmd in got) is expect, extra

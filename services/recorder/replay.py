@@ -3,6 +3,9 @@
 
 ``--restamp`` shifts ``stamp_s`` and ``sample_time_s`` of every JSON object by (replay start - log start), for
 consumers that judge freshness by stamps; otherwise payloads are byte-for-byte the recorded ones.
+
+Command topics (operator commands, autopilot commands, parameter changes) are left out unless
+``--include-commands``: replayed next to live services they would arm, take off, land or retune them.
 """
 
 from __future__ import annotations
@@ -21,6 +24,10 @@ from deckland.shared.zenoh_config import add_zenoh_arguments, open_session, sett
 from .reader import LogError, LogMessage, read_logs, topic_matcher
 
 log = logging.getLogger("deckland.replay")
+
+#: topics that make live services act (operator and autopilot commands, parameter changes): never replayed
+#: unless --include-commands, so a replay next to live services cannot arm, take off, land or retune them
+COMMAND_TOPICS = ("deckland/*/fsm/command", "deckland/*/autopilot/command", "deckland/*/params/*/set")
 
 
 def restamp(data: bytes, offset_s: float) -> bytes:
@@ -88,6 +95,8 @@ def main(argv: list[str]) -> int:
                    help="only these topics (zenoh key expressions such as 'deckland/sim/**'), repeatable")
     p.add_argument("--exclude", action="append", default=None, metavar="KEYEXPR",
                    help="leave out these topics, repeatable (e.g. 'deckland/*/health/*')")
+    p.add_argument("--include-commands", action="store_true",
+                   help="also replay " + ", ".join(COMMAND_TOPICS) + " (left out by default: they act on live services)")
     p.add_argument("--restamp", action="store_true", help="shift stamp_s/sample_time_s to the replay time")
     p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
     add_zenoh_arguments(p)
@@ -108,8 +117,9 @@ def main(argv: list[str]) -> int:
         print(f"deckland replay: {exc}", file=sys.stderr)
         return 2
     msgs = contents.messages
-    if args.exclude:
-        excl = topic_matcher(args.exclude)
+    exclude = list(args.exclude or []) + ([] if args.include_commands else list(COMMAND_TOPICS))
+    if exclude:
+        excl = topic_matcher(exclude)
         msgs = [m for m in msgs if not excl(m.topic)]
     if not msgs:
         print("deckland replay: no messages to replay (check --topics/--exclude)", file=sys.stderr)
