@@ -250,3 +250,11 @@ def test_lines_match_the_world_antenna_truth_without_noise():
         assert (sol.vn_mps, sol.ve_mps, sol.vu_mps) == pytest.approx((ref[3], ref[4], -ref[5]), abs=2e-3)
         speeds.append(math.hypot(sol.vn_mps, sol.ve_mps))
     assert np.mean(speeds) == pytest.approx(5.0, abs=0.5), "the ship's speed is in the velocity columns"
+
+
+def test_a_new_scenario_starts_its_timeline_when_set():
+    rx = GnssReceiver("vehicle", GnssConfig(fix_mode="fix", degrade_after_s=5.0), seed=1)
+    eps = _run(rx, 200)  # 20 s fixed
+    rx.set_fix_mode("degrading")
+    qs = [e.solution.quality for e in _run(rx, 120, t0=eps[-1].epoch_unix_s)]
+    assert qs[:50] == [1] * 50 and set(qs[51:100]) == {2} and set(qs[101:]) == {5}

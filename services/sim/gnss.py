@@ -16,7 +16,8 @@ Error model per fix state (per axis; vertical errors are ``vertical_factor`` tim
   cross terms are signed square roots of a small correlation; ratio > 3 when fixed, 1-3 when float, 0 in single.
 - ``age`` is the age of the base observations: a base at ``base_rate_hz`` whose data arrive ``base_latency_s`` late.
 
-Fix state (``fix_mode``; SimParams ``vehicle_fix`` / ``platform_fix``), times counted from the rover's first epoch:
+Fix state (``fix_mode``; SimParams ``vehicle_fix`` / ``platform_fix``), times counted from the rover's first epoch
+(or from the epoch after the scenario was changed):
 - "fix", "float", "single", "none": that state all the time ("none": no solution; rtkrcv writes nothing for Q=0);
 - "degrading": fix, float after ``degrade_after_s``, single after twice that;
 - "dropout": fix, with outages (no solution at all) of ``dropout_length_s`` starting every ``dropout_period_s``
@@ -167,10 +168,14 @@ class GnssReceiver:
         return np.array([h, h, h * err.vertical_factor])
 
     def set_config(self, config: GnssConfig) -> None:
+        """New configuration from the next epoch; a new fix_mode (scenario) starts its timeline then."""
+        if config.fix_mode != self.config.fix_mode:
+            self._t0 = None
+            self._loss_until = -math.inf
         self.config = config
 
     def set_fix_mode(self, mode: FixMode) -> None:
-        self.config = replace(self.config, fix_mode=mode)
+        self.set_config(replace(self.config, fix_mode=mode))
 
     def period_s(self) -> float:
         return 1.0 / self.config.rate_hz
