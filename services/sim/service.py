@@ -113,8 +113,8 @@ def resolve_options(args: argparse.Namespace, config: dict[str, Any]) -> tuple[d
         if not 0 <= opts[name] <= 65535:
             raise ValueError(f"--{name.replace('_', '-')} {opts[name]} is not a TCP port")
     opts["rate_hz"], opts["speed"] = float(opts["rate_hz"]), float(opts["speed"])
-    if not 10.0 <= opts["rate_hz"] <= 2000.0:
-        raise ValueError(f"--rate-hz {opts['rate_hz']} out of range [10, 2000] Hz")
+    if not 20.0 <= opts["rate_hz"] <= 2000.0:  # World.step takes dt <= 0.05 s
+        raise ValueError(f"--rate-hz {opts['rate_hz']} out of range [20, 2000] Hz")
     if not 0.01 <= opts["speed"] <= 100.0:
         raise ValueError(f"--speed {opts['speed']} out of range [0.01, 100]")
     return opts, params
