@@ -15,6 +15,7 @@ import logging
 import queue
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import viser
@@ -40,6 +41,7 @@ from deckland.shared.messages import (
 from deckland.shared.service import Service
 
 from .commands import CommandPanel, new_command_id
+from .logs_panel import LogsPanel
 from .params import GroundstationParams
 from .plots import PlotsPanel
 from .scene import GroundImage, ScenePanel
@@ -71,7 +73,7 @@ LOOP_RATE_HZ = 60.0  # the UI thread wakes at this rate and refreshes at params.
 
 class GroundStation:
     def __init__(self, svc: Service, server: viser.ViserServer, vehicle: str, params: GroundstationParams,
-                 ground_image: GroundImage | None = None) -> None:
+                 ground_image: GroundImage | None = None, log_dir: Path | None = None) -> None:
         self.svc = svc
         self.server = server
         self.vehicle = vehicle
@@ -90,6 +92,7 @@ class GroundStation:
         self._log_lines: collections.deque[str] = collections.deque(maxlen=8)
         self.history = History(int(900 * HISTORY_RATE_HZ))
         self.ticks = 0
+        self.log_dir = log_dir
         self._build_ui(ground_image)
         self._subscribe()
         self._query_params()
@@ -195,6 +198,10 @@ class GroundStation:
             self.tuning = TuningPanel(gui, self.send_params)
         with side.add_tab("Plots", viser.Icon.CHART_LINE):
             self.plots = PlotsPanel(gui)
+        self.logs: LogsPanel | None = None
+        if self.log_dir is not None:
+            with side.add_tab("Logs", viser.Icon.DATABASE):
+                self.logs = LogsPanel(gui, log_dir=self.log_dir, enqueue_ui=self.enqueue_ui)
         side.dock_right()
         side.set_width(380)
         self.side = side
@@ -275,6 +282,11 @@ class GroundStation:
             self._set_html("events", self.events, self._events_html())
             self.commands.tick(now)
             self.tuning.tick(now)
+            if self.logs is not None:
+                for (_scope, service), item in snap.health.items():
+                    if service == "recorder":
+                        self.logs.on_health(item.msg, item.recv_s)
+                self.logs.tick(now)
         if now - self._last_hist >= 1.0 / HISTORY_RATE_HZ - 0.004:
             self._last_hist = now
             self.history.append(history_row(snap, now, stale))

@@ -3,7 +3,7 @@
 Serves a viser UI (default http://127.0.0.1:8080). ``deckland groundstation [--host H] [--port P]`` or
 ``deckland run groundstation ...``. If the port is taken it says so and exits with code 2.
 
-Config file table ``[groundstation]``: any GroundstationParams field, plus ``host``, ``port`` and an optional
+Config file table ``[groundstation]``: any GroundstationParams field, plus ``host``, ``port``, ``log_dir`` and an optional
 ``[groundstation.ground_image]`` (see :class:`deckland.groundstation.scene.GroundImage`).
 """
 
@@ -13,6 +13,7 @@ import argparse
 import errno
 import logging
 import socket
+from pathlib import Path
 
 from deckland.shared import keys
 from deckland.shared.params import load
@@ -30,6 +31,9 @@ EXIT_PORT_TAKEN = 2
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--host", default=None, help=f"address to serve the UI on (default {DEFAULT_HOST})")
     p.add_argument("--port", type=int, default=None, help=f"TCP port of the UI (default {DEFAULT_PORT})")
+    p.add_argument("--log-dir", default=None, metavar="DIR",
+                   help="directory of the recorder's MCAP files for the Logs tab (default ./logs, "
+                        "or [groundstation] log_dir)")
 
 
 def scope(args: argparse.Namespace, vehicle: str) -> str:
@@ -59,6 +63,8 @@ def run(ctx: ServiceContext) -> int:
     if not 0 < port < 65536:
         raise ValueError(f"--port must be 1..65535, got {port}")
     image_cfg = cfg.pop("ground_image", None)
+    log_dir = Path(getattr(args, "log_dir", None) or str(cfg.pop("log_dir", "logs")))
+    cfg.pop("log_dir", None)
     params = load(GroundstationParams, cfg)  # ParamError -> the CLI reports it and exits 2
     ok, why = port_free(host, port)
     if not ok:
@@ -84,7 +90,7 @@ def run(ctx: ServiceContext) -> int:
         return EXIT_PORT_TAKEN
     gs: GroundStation | None = None
     try:
-        gs = GroundStation(svc, server, ctx.vehicle, params, ground_image)
+        gs = GroundStation(svc, server, ctx.vehicle, params, ground_image, log_dir=log_dir)
         svc.on_params(gs.set_params)
         log.info("ground station for vehicle %s at http://%s:%d", ctx.vehicle, host, port)
         return svc.run(gs.tick, rate_hz=LOOP_RATE_HZ)

@@ -289,3 +289,14 @@ def test_params_found_by_query_alone(browser, procs, zenoh_router, zsession):
         assert float(kp.input_value()) == pytest.approx(3.5)
     finally:
         qbl.undeclare()
+
+
+def test_logs_tab_lists_the_log_directory(browser, procs, zenoh_router, tmp_path):
+    (tmp_path / "flight_0001.mcap").write_bytes(b"\x89MCAP0\r\n")
+    port = free_port()
+    start_groundstation(procs, zenoh_router, port, "--log-dir", str(tmp_path))
+    page = open_page(browser, f"http://127.0.0.1:{port}")
+    page.get_by_role("tab", name="Logs").click()
+    page.get_by_role("button", name="Landing report").wait_for(timeout=10000)
+    files = page.get_by_label("Log file")
+    wait_for(lambda: "flight_0001.mcap" in files.input_value(), 10, 0.2, "the log file in the Logs tab")
