@@ -128,9 +128,10 @@ class FakeWorld:
 class Running:
     """A SimLoop on free ports in a thread; always stopped by the fixture."""
 
-    def __init__(self, world) -> None:
+    def __init__(self, world, speed: float = 1.0) -> None:
         self.world = world
-        self.loop = SimLoop(world, mavlink_port=0, gnss_ports={"vehicle": 0, "platform": 0}, rate_hz=200.0)
+        self.loop = SimLoop(world, mavlink_port=0, gnss_ports={"vehicle": 0, "platform": 0}, rate_hz=200.0,
+                            speed=speed)
         self.loop.open()
         self.thread = threading.Thread(target=self.loop.run, daemon=True)
         self.thread.start()
@@ -179,7 +180,7 @@ def real_world():
 
 @pytest.fixture
 def real_sim():
-    r = Running(real_world())
+    r = Running(real_world(), speed=3.0)  # simulated time runs 3x faster; checks use time_boot_ms
     try:
         yield r
     finally:
