@@ -74,30 +74,25 @@ class Recorder:
             self.svc.log.exception("recorder writer failed (%d so far)", self.writer_bugs)
             self._writer_status("error", "internal writer error (see the recorder's log)")
 
-    def _writer_loop(self) -> None:
+    #: the writer thread wakes this often and drains everything queued (no wake-up per message: cheaper CPU)
+    DRAIN_PERIOD_S = 0.02
+
+    def _drain(self) -> None:
         w = self.writer
-        while not self._stop.is_set():
-            try:
-                item = self.queue.get(timeout=0.05)
-            except queue.Empty:
-                item = None
-            if item is not None:
-                self._guarded(w.write, *item)
-                for _ in range(1000):  # drain a batch, then look at the clock
-                    try:
-                        item = self.queue.get_nowait()
-                    except queue.Empty:
-                        break
-                    self._guarded(w.write, *item)
-            self._guarded(w.tick, time.time())
-        # shutdown: everything received so far goes into the file
         while True:
             try:
                 item = self.queue.get_nowait()
             except queue.Empty:
-                break
+                return
             self._guarded(w.write, *item)
-        self._guarded(w.close, time.time())
+
+    def _writer_loop(self) -> None:
+        while not self._stop.wait(self.DRAIN_PERIOD_S):
+            self._drain()
+            self._guarded(self.writer.tick, time.time())
+        # shutdown: everything received so far goes into the file
+        self._drain()
+        self._guarded(self.writer.close, time.time())
 
     def start(self) -> None:
         self._thread.start()
