@@ -239,3 +239,16 @@ def test_replay_leaves_command_topics_out_unless_asked(zenoh_router, zsession, t
         sub.undeclare()
         assert keys.sim_truth() in got
         assert (cmd in got) is expect, extra
+
+
+def test_report_and_export_read_a_truncated_log_directly(landing_log, tmp_path):
+    path, events = landing_log
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.95)])  # the contact (t = 8 s of 9.5) is in the kept part
+    rep = report.make_report(cut, tmp_path / "r", with_figures=False)
+    assert rep["log_state"].startswith("truncated")
+    contact = _payloads(events, keys.sim_contact())[0]
+    assert rep["attempts"][0]["touchdown_error_m"] == contact["touchdown_error_m"]
+    tables = {t.topic: t for t in export.tables_of(cut)}
+    assert 0 < tables[keys.sim_truth()].n < sum(1 for _, k, _ in events if k == keys.sim_truth())
