@@ -230,12 +230,13 @@ def _steady(est: PlatformEstimator, n_sol: int = 50, t0: float = T0, rate: float
 
 def test_stale_detection_and_fix_threshold():
     est = PlatformEstimator(EstimatorParams())
+    stale = EstimatorParams().stale_after_s
     assert not est.step(T0).valid  # nothing yet
     last = _steady(est)
     assert est.step(last + 0.05).valid
-    assert est.step(last + 0.49).valid
-    st = est.step(last + 0.6)
-    assert not st.valid and abs(st.rtk_age_s - 0.6) < 1e-6
+    assert est.step(last + stale - 0.01).valid
+    st = est.step(last + stale + 0.1)
+    assert not st.valid and abs(st.rtk_age_s - (stale + 0.1)) < 1e-6
     # float is worse than the default min_fix "fix"; accepted when min_fix is "float"
     est = PlatformEstimator(EstimatorParams())
     last = _steady(est, fix="float")

@@ -9,7 +9,8 @@ class EstimatorParams(Params, kw_only=True):
     """Kalman filter (horizontal constant velocity; vertical mean + heave oscillator) and the thesis's wave filter."""
 
     rate_hz: Float("Hz", 20.0, 100.0, "DeckState publish rate (read at start)") = 25.0
-    stale_after_s: Float("s", 0.05, 10.0, "DeckState.valid is false when the last solution is older than this") = 0.5
+    stale_after_s: Float("s", 0.05, 10.0, "DeckState.valid is false when the last solution is older than this "
+                         "(2-10 epochs of a 5-10 Hz rtkrcv stream)") = 1.0
     min_fix: Choice("Worst RTK fix for which DeckState.valid may be true", "fix", "float") = "fix"
     filter_time_constant_s: Float(
         "s", 0.1, 30.0, "Time constant T of the thesis's wave filter 1/(T s + 1) on the deck height "

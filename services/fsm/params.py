@@ -72,8 +72,8 @@ class FsmParams(Params, kw_only=True):
     autopilot_command_timeout_s: Float("s", 0.5, 30.0, "Wait for each autopilot CommandResult") = 3.0
 
     # ---------------------------------------------------------------- data health (FAILSAFE)
-    deck_timeout_s: Float("s", 0.05, 10.0, "DeckState older than this (receive time) is stale") = 0.5
-    vehicle_timeout_s: Float("s", 0.05, 10.0, "Vehicle RtkSolution older than this (receive time) is stale") = 0.6
+    deck_timeout_s: Float("s", 0.05, 10.0, "DeckState older than this (receive time) is stale") = 0.75
+    vehicle_timeout_s: Float("s", 0.05, 10.0, "Vehicle RtkSolution older than this (receive time) is stale") = 1.0
     status_timeout_s: Float("s", 0.1, 10.0, "AutopilotStatus / autopilot heartbeat older than this is stale") = 2.0
     deck_max_rtk_age_s: Float("s", 0.1, 10.0, "DeckState.rtk_age_s above this is stale (lost link to the deck)") = 1.0
     min_fix: Choice("Worst RTK fix (vehicle and deck) allowed to descend below the small cylinder top", *FIX_CHOICES) = "fix"
