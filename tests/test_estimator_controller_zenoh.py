@@ -9,6 +9,7 @@ import time
 
 import pytest
 from conftest import wait_for
+from deckland.services.estimator.params import EstimatorParams
 from deckland.shared import keys
 from deckland.shared.codec import decode, encode
 from deckland.shared.messages import (
@@ -137,7 +138,7 @@ def test_platform_estimator_over_zenoh(zenoh_router, zsession):
         wait_for(lambda: any(r.id == "bad1" for _, r in results.items), 5.0, what="result bad1")
         res = next(r for _, r in results.items if r.id == "bad1")
         assert not res.accepted and "stale_after_s" in res.errors and "[0.05, 10.0]" in res.errors["stale_after_s"]
-        assert run.svc.params.stale_after_s == 0.5
+        assert run.svc.params.stale_after_s == EstimatorParams().stale_after_s  # unchanged
 
         # the feed stops: the estimate turns invalid within stale_after_s (+ a tick)
         stop_feed.set()
