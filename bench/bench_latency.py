@@ -22,8 +22,6 @@ import threading
 import time
 
 import numpy as np
-from pymavlink.dialects.v20 import ardupilotmega as mav2
-
 from deckland.services.sim.rtklib_format import LlhSolution, format_llh
 from deckland.shared import keys
 from deckland.shared.codec import encode
@@ -31,6 +29,7 @@ from deckland.shared.geodesy import NedFrame
 from deckland.shared.messages import DeckState, FsmState
 from deckland.shared.timebase import unix_to_gpst
 from deckland.shared.zenoh_config import ZenohSettings, open_session
+from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 ORIGIN = NedFrame(63.45, 10.35, 45.0)
 VEHICLE = "bench1"
