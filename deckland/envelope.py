@@ -135,7 +135,7 @@ def print_table(cells: list[CellStats]) -> None:
     print(hdr)
     for c in cells:
         def fmt(v: float | None, spec: str) -> str:
-            return "-" if v is None else format(v, spec)
+            return format(v, spec) if v is not None else format("-", f">{spec.split('.')[0]}")
         outs = " ".join(f"{k}={v}" for k, v in c.outcomes.items() if v)
         print(f"{c.profile:12s} {c.wind_mps:5.1f} {c.sea_state:3d} {c.n:4d} {100 * c.success_rate:7.1f}% "
               f"{fmt(c.min_deck_radius_m, '8.2f')} {fmt(c.closing_speed_p50_mps, '7.2f')} "

@@ -85,3 +85,42 @@ def test_lockstep_agrees_with_the_zenoh_sil(tmp_path, seed, wind, wind_dir, sea)
         assert abs(lock.touchdown_error_m - sil["touchdown_error_m"]) < 0.2, (lock, sil)
         assert abs(lock.touchdown_rel_vz_mps - sil["touchdown_rel_vz_mps"]) < 0.25, (lock, sil)
         assert abs(lock.time_to_land_s - sil["time_to_land_s"]) < 5.0, (lock, sil)
+
+
+@pytest.mark.process
+def test_ctrl_c_keeps_the_finished_cells(tmp_path):
+    import os
+    import signal
+    import threading
+    import time
+
+    out = tmp_path / "env"
+    proc = subprocess.Popen([sys.executable, "-m", "deckland", "envelope", "--winds", "0,4,8", "--sea-states", "0",
+                             "--seeds", "1", "--workers", "1", "--out", str(out)], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    seen = bytearray()
+
+    def read() -> None:
+        assert proc.stderr is not None
+        while ch := proc.stderr.read(1):
+            seen.extend(ch)
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        deadline = time.monotonic() + 120
+        while b"1/3" not in seen and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.02)
+        assert b"1/3" in seen, seen.decode(errors="replace")[-2000:]
+        os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C does: the whole process group
+        proc.wait(60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(10)
+    reader.join(5)
+    assert proc.returncode == 130, seen.decode(errors="replace")[-2000:]
+    doc = json.loads((out / "envelope.json").read_text())
+    assert doc["interrupted"] is True
+    assert 1 <= len(doc["cells"]) < 3
+    assert all(c["n"] == 1 for c in doc["cells"])
