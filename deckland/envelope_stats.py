@@ -29,6 +29,7 @@ class LandingResult:
     retries: int = 0
     aborts: int = 0
     sim_seconds: float = 0.0
+    detail: str = ""  # why it ended (the contact's classification, the FSM's reason, or what the timeout waited for)
 
     def to_dict(self) -> dict:
         return asdict(self)

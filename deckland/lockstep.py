@@ -360,6 +360,7 @@ class Lockstep:
         retry_at = 0.0
         aborts = 0
         n_states = 0
+        detail = ""
         while w.t_s < self.timeout_s:
             self.step()
             t = w.t_s
@@ -412,9 +413,23 @@ class Lockstep:
                 break
             if f.state in ("HOVER", "IDLE") and not f.land_requested:
                 outcome = "aborted"
+                detail = f.reason
                 break
         if outcome is None:
             outcome = "timeout"
+            f = self.t_fsm.msg
+            where = (f"{f.state}, {f.height_above_deck_m:.1f} m above the deck, {f.horizontal_error_m:.1f} m off"
+                     if f is not None else "no FsmState")
+            if tr.takeoff_s is None:
+                detail = f"takeoff never accepted ({where})"
+            elif tr.hover_s is None:
+                detail = f"never reached the hover point ({where})"
+            elif tr.land_s is None:
+                detail = f"land command never accepted ({where})"
+            else:
+                detail = f"no touchdown within {self.timeout_s:g} s ({where})"
+        elif contact is not None:
+            detail = contact.detail
         return LandingResult(
             profile=self.built.name, wind_mps=float(wind_mps), sea_state=int(sea_state), seed=self.seed,
             wind_from_deg=float(wind_from_deg), outcome=outcome,
@@ -422,7 +437,7 @@ class Lockstep:
             touchdown_rel_vz_mps=contact.touchdown_rel_vz_mps if contact else None,
             time_to_land_s=(contact.sim_time_s - tr.land_s) if (contact and tr.land_s is not None) else None,
             retries=max(tr.max_retries, self.fsm.retries) if tr.land_s is not None else 0, aborts=aborts,
-            sim_seconds=w.t_s)
+            sim_seconds=w.t_s, detail=detail)
 
 
 def fly_landing(profile: dict[str, Any] | Built, *, wind_mps: float, sea_state: int, seed: int,
