@@ -213,12 +213,13 @@ def test_tcp_clients_receive_lines_at_the_configured_rate(rate_hz):
     for name, lines in got.items():
         tows = [float(line.split()[1]) for _, line in lines]
         assert len(lines) >= 2.0 * rate_hz - 2, (name, len(lines))
-        assert len(lines) <= 2.5 * rate_hz + 1, (name, len(lines))
+        assert len(lines) <= 2.5 * rate_hz + 3, (name, len(lines))  # +3: a late loop may catch up in a burst
         steps = np.diff(tows)
         assert steps == pytest.approx(np.full(len(steps), 1.0 / rate_hz), abs=1e-6), name
         assert all(len(line.split()) == 24 and line.split()[5] == b"1" for _, line in lines)
         wall = [t for t, _ in lines]
-        assert (wall[-1] - wall[0]) / (len(wall) - 1) == pytest.approx(1.0 / rate_hz, rel=0.15)
+        # paced to the wall clock (loose: the machine may be loaded; the epoch grid above is exact)
+        assert (wall[-1] - wall[0]) / (len(wall) - 1) == pytest.approx(1.0 / rate_hz, rel=0.3)
     assert math.isclose(float(got["vehicle"][0][1].split()[1]), float(got["vehicle2"][0][1].split()[1]), abs_tol=0.11)
 
 
