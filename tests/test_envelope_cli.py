@@ -59,9 +59,13 @@ def test_bad_profile_is_refused_before_flying(tmp_path):
 
 @pytest.mark.process
 @pytest.mark.slow
-@pytest.mark.parametrize("seed, wind, wind_dir, sea", [(1, 4.0, 172.87, 2), (2, 0.0, 40.0, 4)])
+@pytest.mark.parametrize("seed, wind, wind_dir, sea", [(1, 4.0, 172.87, 2), (2, 0.0, 40.0, 4), (3, 8.0, 250.0, 4)])
 def test_lockstep_agrees_with_the_zenoh_sil(tmp_path, seed, wind, wind_dir, sea):
-    """The same landing flown by every service over zenoh in real time (`deckland sil`) and in lockstep."""
+    """The same landing flown by every service over zenoh in real time (`deckland sil`) and in lockstep.
+
+    The SIL's processes tick at their own phases and zenoh adds ~1 ms: the worlds are the same (the seed) but the
+    instants differ by tens of ms, so on a heaving deck the closing speed (which depends on the heave's phase at
+    contact) agrees less well than the touchdown position (measured: 0.49 against 0.73 m/s at sea state 4, 8 m/s)."""
     report = tmp_path / "sil.json"
     land_after = 5.0
     cmd = [sys.executable, "-m", "deckland", "sil", "--headless", "--free-ports", "--quiet",
@@ -83,7 +87,7 @@ def test_lockstep_agrees_with_the_zenoh_sil(tmp_path, seed, wind, wind_dir, sea)
     assert lock.outcome == sil["outcome"], (lock, sil)
     if sil["touchdown_error_m"] is not None:
         assert abs(lock.touchdown_error_m - sil["touchdown_error_m"]) < 0.2, (lock, sil)
-        assert abs(lock.touchdown_rel_vz_mps - sil["touchdown_rel_vz_mps"]) < 0.25, (lock, sil)
+        assert abs(lock.touchdown_rel_vz_mps - sil["touchdown_rel_vz_mps"]) < 0.35, (lock, sil)
         assert abs(lock.time_to_land_s - sil["time_to_land_s"]) < 5.0, (lock, sil)
 
 
