@@ -77,25 +77,21 @@ def test_thesis_jumps_from_descent_to_touchdown_default_holds_in_final():
 
 
 def test_thesis_loops_hover_descent_without_end_default_gives_up():
-    """Defect (a): an error that stays above the large cylinder's radius loops 1<->2 with no end of retries
-    (a 0.3 m cylinder left for 0.5 s stands in for the field test's wind); deckland gives up after max_retries."""
-    thesis = load_profile("thesis-2019")
-    tight = {"large_cylinder_radius_m": 0.3, "small_cylinder_radius_m": 0.3, "outside_large_timeout_s": 0.5}
-    thesis["fsm"] = {**thesis["fsm"], **tight}
+    """Defect (a), as in the field test (Fig 7.10): in a 12 m/s wind the horizontal error keeps leaving the large
+    cylinder; the thesis's go-around goes straight back to HOVER, which descends again: the 1<->2 loop, with no end
+    of retries. deckland's default goes around (climbing) at most max_retries times and gives up."""
+    seed = 10502803  # landing_seed(1, 12.0, 0, 0): the first 12 m/s, sea state 0 landing of a default sweep
     keep: list = []
-    r = fly_landing(thesis, wind_mps=8.0, sea_state=2, seed=3, timeout_s=90.0, keep=keep)
+    r = fly_landing(load_profile("thesis-2019"), wind_mps=12.0, sea_state=0, seed=seed, timeout_s=120.0, keep=keep)
     states = _states(keep)
     after = states[states.index("DESCENT"):]
     loops = sum(1 for a, b in zip(after, after[1:], strict=False) if (a, b) == ("DESCENT", "HOVER"))
-    assert loops > 3, states  # more go-arounds than any max_retries of deckland's default
+    assert loops > 10 and "ABORT" not in after, states  # straight back to State 1, again and again
     assert not any("gave up" in why for _, _, why in keep[0].trace.states)
-    assert r.retries > 3, r  # counted, but never the end of the attempt
-    default = load_profile("default")
-    # deckland tracks within 0.3 m in this wind: make its landings fail another way (no permission in time)
-    default["fsm"] = {"final_timeout_s": 5.0, "max_closing_speed_mps": 0.1}
+    assert r.outcome == "timeout" and r.retries == loops, r  # counted, but never the end of the attempt
     keep = []
-    r = fly_landing(default, wind_mps=8.0, sea_state=2, seed=3, timeout_s=200.0, keep=keep)
-    assert r.outcome == "aborted" and r.retries == 3, (r, keep[0].trace.states)
+    r = fly_landing(load_profile("default"), wind_mps=12.0, sea_state=0, seed=seed, timeout_s=120.0, keep=keep)
+    assert r.outcome == "aborted" and r.retries == 3 and r.aborts == 3, (r, keep[0].trace.states)
     assert any("gave up" in why for _, _, why in keep[0].trace.states)
 
 
