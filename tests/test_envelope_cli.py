@@ -68,7 +68,7 @@ def test_lockstep_agrees_with_the_zenoh_sil(tmp_path, seed, wind, wind_dir, sea)
     contact) agrees less well than the touchdown position (measured: 0.49 against 0.73 m/s at sea state 4, 8 m/s)."""
     report = tmp_path / "sil.json"
     land_after = 5.0
-    cmd = [sys.executable, "-m", "deckland", "sil", "--headless", "--free-ports", "--quiet",
+    cmd = [sys.executable, "-m", "deckland", "sil", "--headless", "--free-ports", "--quiet", "--no-record",
            "--land-after", str(land_after), "--until-landed", "--timeout", "200", "--seed", str(seed),
            "--wind", str(wind), "--wind-dir", str(wind_dir), "--sea-state", str(sea), "--report", str(report)]
     proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
