@@ -119,7 +119,10 @@ class Launcher:
             Child("mavlink-gateway", [*run, "mavlink-gateway", *common, "--autopilot", f"tcp:127.0.0.1:{p.mavlink}"]),
         ]
         if not a.headless:
-            plan.append(Child("groundstation", [*run, "groundstation", *common, "--port", str(p.ui)]))
+            gs = [*run, "groundstation", *common, "--port", str(p.ui)]
+            if self.log_dir:
+                gs += ["--log-dir", str(self.log_dir)]  # the Logs tab lists the recorder's files
+            plan.append(Child("groundstation", gs))
         if a.record:
             rec = [*run, "recorder", *common]
             if self.log_dir:
@@ -431,9 +434,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gnss-vehicle-port", type=int, default=52001)
     p.add_argument("--gnss-platform-port", type=int, default=52002)
     p.add_argument("--ui-port", type=int, default=8080)
-    p.add_argument("--record", action=argparse.BooleanOptionalAction, default=False,
-                   help="start the MCAP recorder")
-    p.add_argument("--log-dir", default=None, help="also write each service's log lines to DIR/<service>.log")
+    p.add_argument("--record", action=argparse.BooleanOptionalAction, default=True,
+                   help="run the MCAP recorder (default on; files in --log-dir, else ./logs)")
+    p.add_argument("--log-dir", default=None,
+                   help="MCAP files and each service's log lines (DIR/<service>.log) go here")
     p.add_argument("--quiet", action="store_true", help="do not echo the services' log lines")
     p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
     return p
