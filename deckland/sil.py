@@ -387,6 +387,8 @@ class Mission:
                 "detail": detail,
                 "touchdown_error_m": round(c.touchdown_error_m, 4) if c else None,
                 "touchdown_rel_vz_mps": round(c.touchdown_rel_vz_mps, 4) if c else None,
+                "touchdown_north_m": round(c.touchdown_north_m, 4) if c else None,
+                "touchdown_east_m": round(c.touchdown_east_m, 4) if c else None,
                 "deck_radius_m": truth.deck_radius_m if truth else a.deck_radius,
                 "time_to_land_s": round(c.sim_time_s - land_t, 3) if (c and land_t is not None) else None,
                 "wind_mps": a.wind,

@@ -331,6 +331,8 @@ class ContactEvent(Message, kw_only=True):
     deck_tilt_rad: Annotated[float, M("Deck tilt from horizontal at contact", "rad")]
     vehicle_tilt_rad: Annotated[float, M("Vehicle tilt from horizontal at contact", "rad")]
     detail: str = ""
+    touchdown_north_m: Annotated[float, M("Vehicle centre minus deck centre at contact, north, NED", "m")] = 0.0
+    touchdown_east_m: Annotated[float, M("Vehicle centre minus deck centre at contact, east, NED", "m")] = 0.0
 
 
 # ----------------------------------------------------------------------------------------------------------

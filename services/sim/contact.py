@@ -31,6 +31,8 @@ class ContactEvent:
     deck_tilt_rad: float
     vehicle_tilt_rad: float
     detail: str = ""
+    touchdown_north_m: float = 0.0  # vehicle centre minus deck centre at contact, NED
+    touchdown_east_m: float = 0.0
 
 
 @dataclass
@@ -44,13 +46,15 @@ class ContactState:
     vehicle_tilt_rad: float  # from the vertical
     relative_tilt_rad: float  # between the vehicle z axis and the surface normal
     surface: str  # "deck" (deck plane within the ship's deck) or "sea"
+    offset_north_m: float = 0.0  # vehicle centre minus deck centre, NED
+    offset_east_m: float = 0.0
 
 
 def classify(s: ContactState, t_s: float, deck_radius_m: float, landed_speed_limit_mps: float,
              crash_speed_mps: float, crash_tilt_rad: float) -> ContactEvent:
     def ev(outcome: str, detail: str) -> ContactEvent:
         return ContactEvent(t_s, outcome, s.horizontal_error_m, s.closing_speed_mps, s.deck_tilt_rad,
-                            s.vehicle_tilt_rad, detail)
+                            s.vehicle_tilt_rad, detail, s.offset_north_m, s.offset_east_m)
 
     if s.surface == "sea":
         return ev("missed_deck", f"in the sea, {s.horizontal_error_m:.2f} m from the deck centre, closing "

@@ -301,7 +301,8 @@ class World:
         state = ContactState(
             horizontal_error_m=math.hypot(b.n - dn, b.e - de), closing_speed_mps=closing,
             relative_speed_mps=math.sqrt(rvn * rvn + rve * rve + rvd * rvd), deck_tilt_rad=deck_tilt,
-            vehicle_tilt_rad=b.tilt_rad(), relative_tilt_rad=rel_tilt, surface=surface)
+            vehicle_tilt_rad=b.tilt_rad(), relative_tilt_rad=rel_tilt, surface=surface,
+            offset_north_m=b.n - dn, offset_east_m=b.e - de)
         ev = classify(state, self.t_s, p.deck_radius_m, p.landed_speed_limit_mps, p.crash_speed_mps,
                       math.radians(p.crash_tilt_deg))
         self.contacts.append(ev)
