@@ -82,7 +82,8 @@ class FsmParams(Params, kw_only=True):
     # ---------------------------------------------------------------- takeoff / contact
     takeoff_alt_m: Float("m", 1.0, 50.0, "Autopilot takeoff altitude above home") = 5.0
     takeoff_handover_m: Float("m", 0.5, 50.0, "TAKEOFF -> HOVER once this high above the deck") = 3.0
-    landed_height_m: Float("m", 0.0, 2.0, "Contact: height above the deck below this ...") = 0.3
+    landed_height_m: Float("m", 0.0, 2.0, "Contact: measured height above the deck below this (the antenna's "
+                                          "height when resting, 0.15 m on the sim's hexa, plus a few cm) ...") = 0.2
     landed_speed_mps: Float("m/s", 0.0, 2.0, "... with |closing speed| below this ...") = 0.25
     landed_confirm_s: Float("s", 0.0, 10.0, "... for this long (or the autopilot reports on_ground)") = 0.5
     vehicle_height_offset_m: Float("m", -2.0, 2.0, "Height of the vehicle's RTK position above its landing gear, "
