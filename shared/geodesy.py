@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 A = 6378137.0
 F = 1.0 / 298.257223563
@@ -53,14 +54,16 @@ class NedFrame:
     def from_ecef(cls, x: float, y: float, z: float) -> NedFrame:
         return cls(*ecef_to_llh(x, y, z))
 
-    @property
+    # the rotation and the origin's ECEF are computed once per frame (cached_property stores them in the instance
+    # __dict__, which the frozen dataclass allows; equality and hashing still use the three fields only)
+    @cached_property
     def _rot(self) -> tuple[tuple[float, float, float], ...]:
         lat, lon = math.radians(self.lat_deg), math.radians(self.lon_deg)
         sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
         # rows: north, east, down unit vectors in ECEF
         return ((-sl * co, -sl * so, cl), (-so, co, 0.0), (-cl * co, -cl * so, -sl))
 
-    @property
+    @cached_property
     def origin_ecef(self) -> tuple[float, float, float]:
         return llh_to_ecef(self.lat_deg, self.lon_deg, self.height_m)
 

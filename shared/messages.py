@@ -16,7 +16,9 @@ Topics and keys are in :mod:`deckland.shared.keys`; :data:`TOPIC_SCHEMAS` maps k
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, ClassVar, Literal
+import operator
+from collections.abc import Callable
+from typing import Annotated, Any, ClassVar, Literal, get_args, get_origin
 
 import msgspec
 
@@ -42,7 +44,21 @@ class Message(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     sample_time_s: SampleTime
 
     def __post_init__(self) -> None:
-        for name in self.__struct_fields__:
+        # fast path: the class's scalar numeric fields summed at C speed (a NaN or inf among them makes the sum
+        # non-finite; a finite sum proves them all finite); then only the fields that may hold lists or None
+        plan = _CHECK_PLANS.get(self.__class__) or _check_plan(self.__class__)
+        if plan is None:
+            self._check_fields(self.__struct_fields__)
+            return
+        scalars, others = plan
+        try:
+            ok = math.isfinite(sum(scalars(self)))
+        except (TypeError, OverflowError):  # a value of an unexpected type: the full check says what is wrong
+            ok = False
+        self._check_fields(others if ok else self.__struct_fields__)
+
+    def _check_fields(self, names: tuple[str, ...]) -> None:
+        for name in names:
             value = getattr(self, name)
             if isinstance(value, float):
                 if not math.isfinite(value) and name not in self._allow_nonfinite:
@@ -51,6 +67,43 @@ class Message(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
                 for i, item in enumerate(value):
                     if isinstance(item, float) and not math.isfinite(item):
                         raise ValueError(f"field `{name}[{i}]` must be finite, got {item!r}")
+
+
+#: per Message class: (getter of its float/int/bool fields, names of the fields to check one by one), or None
+_CHECK_PLANS: dict[type, tuple[Callable[[Any], tuple[Any, ...]], tuple[str, ...]] | None] = {}
+
+
+def _check_plan(cls: type[Message]) -> tuple[Callable[[Any], tuple[Any, ...]], tuple[str, ...]] | None:
+    """Split ``cls``'s fields by annotation: scalar numbers (float, int, bool: summed in one go), text (str, a
+    Literal of strings, dicts: never a float, not inspected, as before), the rest (Optional, lists: one by one)."""
+    try:
+        fields = msgspec.structs.fields(cls)
+    except Exception:  # noqa: BLE001 - unresolvable annotations: keep the field-by-field check for this class
+        _CHECK_PLANS[cls] = None
+        return None
+    scalars: list[str] = []
+    others: list[str] = []
+    for f in fields:
+        t = f.type
+        while get_origin(t) is Annotated:
+            t = get_args(t)[0]
+        if t in (float, int, bool) and f.name not in cls._allow_nonfinite:
+            scalars.append(f.name)
+        elif t is str or get_origin(t) is dict or (get_origin(t) is Literal
+                                                   and all(isinstance(a, str) for a in get_args(t))):
+            continue
+        else:
+            others.append(f.name)
+    if len(scalars) == 1:
+        name = scalars[0]
+        getter: Callable[[Any], tuple[Any, ...]] = lambda m: (getattr(m, name),)  # noqa: E731
+    elif scalars:
+        getter = operator.attrgetter(*scalars)
+    else:
+        getter = lambda m: ()  # noqa: E731
+    plan = (getter, tuple(others))
+    _CHECK_PLANS[cls] = plan
+    return plan
 
 
 def M(description: str, unit: str | None = None) -> msgspec.Meta:  # noqa: N802
