@@ -26,6 +26,7 @@ the data, so a real step, e.g. a new RTK fix, is accepted eventually).
 from __future__ import annotations
 
 import collections
+import functools
 import math
 
 import numpy as np
@@ -65,15 +66,25 @@ class FirstOrderLowPass:
 
 def oscillator_transition(w0: float, zeta: float, dt: float) -> np.ndarray:
     """Exact 2x2 transition of ``h'' + 2 zeta w0 h' + w0^2 h = 0`` over dt (underdamped, 0 < zeta < 1)."""
+    return np.array(_oscillator_transition(w0, zeta, dt))
+
+
+def _oscillator_transition(w0: float, zeta: float, dt: float) -> tuple[tuple[float, float], tuple[float, float]]:
+    """:func:`oscillator_transition` as plain floats (the very same values)."""
     sig = zeta * w0
     wd = w0 * math.sqrt(max(1.0 - zeta * zeta, 1e-9))
     e = math.exp(-sig * dt)
     c, s = math.cos(wd * dt), math.sin(wd * dt)
-    return e * np.array([[c + sig / wd * s, s / wd], [-(w0 * w0) / wd * s, c - sig / wd * s]])
+    return ((e * (c + sig / wd * s), e * (s / wd)), (e * (-(w0 * w0) / wd * s), e * (c - sig / wd * s)))
 
 
 def _cv_q(q: float, dt: float) -> np.ndarray:
     return q * np.array([[dt**3 / 3.0, dt**2 / 2.0], [dt**2 / 2.0, dt]])
+
+
+def _cv_q_terms(q: float, dt: float) -> tuple[float, float, float]:
+    """The entries (pos-pos, pos-vel, vel-vel) of :func:`_cv_q`, the very same values."""
+    return q * (dt**3 / 3.0), q * (dt**2 / 2.0), q * dt
 
 
 class _Kalman:
@@ -192,22 +203,18 @@ class PlatformEstimator:
     def _vertical_model(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         p = self.params
         w0, zeta = self._freq.w0_radps, p.heave_damping
-        f = np.eye(3)
-        f[1:, 1:] = oscillator_transition(w0, zeta, dt)
+        (a, b), (c, d) = _oscillator_transition(w0, zeta, dt)
+        f = np.array([[1.0, 0.0, 0.0], [0.0, a, b], [0.0, c, d]])
         sigma = max(self.heave_sigma_m, p.heave_sigma_floor_m)
         q_heave = p.heave_q_scale * 4.0 * zeta * w0**3 * sigma**2
-        q = np.zeros((3, 3))
-        q[0, 0] = p.q_mean_down_m2ps * dt
-        q[1:, 1:] = _cv_q(q_heave, dt)
+        qpp, qpv, qvv = _cv_q_terms(q_heave, dt)
+        q = np.array([[p.q_mean_down_m2ps * dt, 0.0, 0.0], [0.0, qpp, qpv], [0.0, qpv, qvv]])
         return f, q
 
     def _horizontal_model(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        f = np.eye(4)
-        f[0, 2] = f[1, 3] = dt
-        qa = _cv_q(self.params.q_horizontal_m2ps3, dt)
-        q = np.zeros((4, 4))
-        for i in range(2):
-            q[np.ix_([i, i + 2], [i, i + 2])] = qa
+        f = np.array([[1.0, 0.0, dt, 0.0], [0.0, 1.0, 0.0, dt], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+        a, b, c = _cv_q_terms(self.params.q_horizontal_m2ps3, dt)
+        q = np.array([[a, 0.0, b, 0.0], [0.0, a, 0.0, b], [b, 0.0, c, 0.0], [0.0, b, 0.0, c]])
         return f, q
 
     # ------------------------------------------------------------------ measurements
@@ -305,6 +312,12 @@ class PlatformEstimator:
         self._last_fix = s.fix
         self.counters["accepted"] += 1
 
+    @staticmethod
+    @functools.lru_cache(maxsize=64)
+    def _forecast_step(w0: float, zeta: float) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The oscillator's transition over one forecast step (w0 changes only at heave zero crossings)."""
+        return _oscillator_transition(w0, zeta, DECK_FORECAST_STEP_S)
+
     # ------------------------------------------------------------------ output
     def step(self, now: float) -> DeckState:
         """The deck state predicted to ``now`` (no state change; ``valid`` false when stale or fix too poor)."""
@@ -330,12 +343,12 @@ class PlatformEstimator:
         lp_y = self._lp.y if self._lp.y is not None else self._last_meas_down
         down_filtered = lp_y + self._lp.alpha(max(age, 0.0)) * (self._last_meas_down - lp_y)
         # forecast from the oscillator's free response (the mean held)
-        step = oscillator_transition(self._freq.w0_radps, p.heave_damping, DECK_FORECAST_STEP_S)
-        hv = np.array([heave, heave_rate])
+        (a, b), (c, d) = self._forecast_step(self._freq.w0_radps, p.heave_damping)
+        h, hr = heave, heave_rate
         forecast = []
         for _ in range(DECK_FORECAST_LEN):
-            forecast.append(mean - float(hv[0]))
-            hv = step @ hv
+            forecast.append(mean - h)
+            h, hr = a * h + b * hr, c * h + d * hr
         valid = age <= p.stale_after_s and FIX_RANK[self._last_fix] >= FIX_RANK[p.min_fix]
         return DeckState(
             stamp_s=now, sample_time_s=now, valid=valid, north_m=n, east_m=e, down_m=mean - heave,
