@@ -33,9 +33,11 @@ class PlotsPanel:
             (_EMPTY[0], _EMPTY[1], _EMPTY[1], _EMPTY[1]),
             (t, _series("vn [m/s]", "#c62828"), _series("ve [m/s]", "#1b7f3b"), _series("vd [m/s]", "#1e5ac8")),
             title="Velocity command, NED [m/s]", **common)
+        # the FSM state with the states' names on the y axis (fixed splits, one per state)
         self.fsm: viser.GuiUplotHandle = gui.add_uplot(
             (*_EMPTY,), (t, uplot.Series(label="state", stroke="#6a1b9a", width=2)),
-            title="FSM state: " + " ".join(f"{i}={s}" for i, s in enumerate(FSM_STATES)),
+            title="FSM state",
+            axes=fsm_axes(),
             **{**common, "scales": {**scales, "y": uplot.Scale(auto=False, range=(-0.5, len(FSM_STATES) - 0.5))}})
 
     def update(self, history: History, now: float, window_s: float) -> None:
@@ -46,6 +48,13 @@ class PlotsPanel:
             data = finite_rows(t, *(cols[n] for n in names))
             if data is not None:
                 handle.data = data
+
+
+def fsm_axes() -> tuple[uplot.Axis, uplot.Axis]:
+    """x: time; y: one tick per FSM state, labelled with its name (uPlot takes static splits and values)."""
+    return (uplot.Axis(),
+            uplot.Axis(splits=tuple(float(i) for i in range(len(FSM_STATES))), values=tuple(FSM_STATES), size=84,
+                       font="10px sans-serif"))
 
 
 def finite_rows(t: np.ndarray, *ys: np.ndarray) -> tuple[np.ndarray, ...] | None:

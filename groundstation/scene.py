@@ -59,6 +59,17 @@ class GroundImage:
         return cls(path, float(n0), float(e0), float(n1), float(e1))
 
 
+def ground_image_pixels(img: np.ndarray) -> np.ndarray:
+    """A north-up PNG (row 0 = north edge, column 0 = west edge) as the pixels viser's image plane needs.
+
+    viser lays an image in its node's x-y plane with the first row at -y (the camera convention, y down); the scene
+    has y = north, so the rows are flipped to put the PNG's top edge to the north. Checked in a browser with a test
+    PNG whose north-east corner was marked. RGBA is reduced to RGB."""
+    if img.ndim == 3 and img.shape[2] == 4:
+        img = img[:, :, :3]
+    return np.ascontiguousarray(img[::-1])
+
+
 def _cylinder_edges(radius_m: float, bottom_m: float, top_m: float, n: int = 48, posts: int = 4) -> np.ndarray:
     """Rings at the bottom and top of a cylinder plus a few vertical posts, as (N, 2, 3) segments in the
     cylinders' forward-starboard-down frame (heights above the deck are negative z)."""
@@ -157,9 +168,7 @@ class ScenePanel:
     def _add_ground_image(self, gi: GroundImage) -> None:
         import imageio.v3 as iio
 
-        img = np.asarray(iio.imread(gi.path))
-        if img.ndim == 3 and img.shape[2] == 4:
-            img = img[:, :, :3]
+        img = ground_image_pixels(np.asarray(iio.imread(gi.path)))
         w, h = gi.east_max_m - gi.east_min_m, gi.north_max_m - gi.north_min_m
         cx, cy, _ = ned_to_scene((gi.north_min_m + gi.north_max_m) / 2, (gi.east_min_m + gi.east_max_m) / 2, 0.0)
         self.image = self.server.scene.add_image("/world/ground_image", img, render_width=w, render_height=h,

@@ -165,6 +165,26 @@ def test_ground_image_config(tmp_path):
                                  "north_east_ne_m": [1, 1]})
 
 
+def test_ground_image_north_row_goes_to_north():
+    """viser's image plane puts the first pixel row at -y (south in the scene): the PNG's top (north) row must end
+    up last. Seen in a browser with a PNG whose north-east corner was marked red."""
+    from deckland.groundstation.scene import ground_image_pixels
+
+    img = np.zeros((4, 6, 4), np.uint8)
+    img[0, -1] = (255, 0, 0, 255)  # north-east corner pixel of a north-up PNG
+    out = ground_image_pixels(img)
+    assert out.shape == (4, 6, 3)
+    assert out[-1, -1].tolist() == [255, 0, 0] and out[0, -1].tolist() == [0, 0, 0]
+
+
+def test_fsm_plot_axis_names_every_state():
+    from deckland.groundstation.plots import fsm_axes
+    from deckland.groundstation.state import FSM_STATES
+
+    _, y = fsm_axes()
+    assert list(y["values"]) == FSM_STATES and list(y["splits"]) == list(range(len(FSM_STATES)))
+
+
 def test_scene_panel_with_ground_image_and_inputs(tmp_path):
     """Build the real scene on a real viser server (no browser) and feed it one update."""
     import imageio.v3 as iio
