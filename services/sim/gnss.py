@@ -151,21 +151,20 @@ class GnssReceiver:
         self.rover = rover
         self.config = config or GnssConfig()
         self._rng = np.random.default_rng([seed & 0xFFFFFFFF, zlib.crc32(rover.encode())])
-        self._bias = {s: np.zeros(3) for s in QUALITY}
+        # per-axis state in plain floats (tiny numpy arrays cost more than their arithmetic; same values)
+        self._bias: dict[str, tuple[float, float, float]] = {s: (0.0, 0.0, 0.0) for s in QUALITY}
         for s, err in self.config.errors.items():  # start the biases in their stationary distribution
-            self._bias[s] = self._rng.normal(0.0, 1.0, 3) * self._axes(err, err.bias_sigma_m)
+            z0, z1, z2 = self._rng.normal(0.0, 1.0, 3).tolist()
+            h = err.bias_sigma_m
+            self._bias[s] = (z0 * h, z1 * h, z2 * (h * err.vertical_factor))
         self._last_t: float | None = None
         self._t0: float | None = None
         self._loss_until = -math.inf
         self._num_sats = float(self.config.num_sats_mean)
         self._sd_scale = 1.0
-        self._rho = np.zeros(3)
+        self._rho = (0.0, 0.0, 0.0)
         self.epochs = 0
         self.state: FixState = "none"
-
-    @staticmethod
-    def _axes(err: StateErrors, h: float) -> np.ndarray:
-        return np.array([h, h, h * err.vertical_factor])
 
     def set_config(self, config: GnssConfig) -> None:
         """New configuration from the next epoch; a new fix_mode (scenario) starts its timeline then."""
@@ -223,27 +222,40 @@ class GnssReceiver:
         self._last_t = epoch_unix_s
         rng = self._rng
         # bias processes (exact discretisation of the Gauss-Markov process)
+        bias = self._bias
         for s, err in cfg.errors.items():
             a = math.exp(-dt / err.bias_tau_s)
             q = math.sqrt(max(1.0 - a * a, 0.0))
-            self._bias[s] = a * self._bias[s] + q * rng.normal(0.0, 1.0, 3) * self._axes(err, err.bias_sigma_m)
+            z0, z1, z2 = rng.normal(0.0, 1.0, 3).tolist()
+            h = err.bias_sigma_m
+            b0, b1, b2 = bias[s]
+            bias[s] = (a * b0 + q * z0 * h, a * b1 + q * z1 * h, a * b2 + q * z2 * (h * err.vertical_factor))
         # slow variations of the reported covariance and satellite count
-        self._sd_scale = float(np.clip(self._sd_scale + 0.02 * rng.normal() - 0.01 * (self._sd_scale - 1.0),
-                                       0.8, 1.25))
-        self._rho = np.clip(self._rho * 0.99 + 0.01 * rng.normal(0.0, 1.0, 3), -0.4, 0.4)
+        self._sd_scale = min(max(self._sd_scale + 0.02 * rng.normal() - 0.01 * (self._sd_scale - 1.0), 0.8), 1.25)
+        r0, r1, r2 = self._rho
+        z0, z1, z2 = rng.normal(0.0, 1.0, 3).tolist()
+        self._rho = (min(max(r0 * 0.99 + 0.01 * z0, -0.4), 0.4), min(max(r1 * 0.99 + 0.01 * z1, -0.4), 0.4),
+                     min(max(r2 * 0.99 + 0.01 * z2, -0.4), 0.4))
         self._num_sats += -0.002 * (self._num_sats - cfg.num_sats_mean) + 0.05 * rng.normal()
         state = self._state_at(epoch_unix_s, dt)
         self.state = state
         if state == "none":
             return None
         err = cfg.errors[state]
-        sig = self._axes(err, err.white_m)
-        perr = self._bias[state] + rng.normal(0.0, 1.0, 3) * sig
-        verr = rng.normal(0.0, 1.0, 3) * self._axes(err, err.vel_white_mps)
+        vf = err.vertical_factor
+        w = err.white_m
+        b0, b1, b2 = bias[state]
+        z0, z1, z2 = rng.normal(0.0, 1.0, 3).tolist()
+        perr = (b0 + z0 * w, b1 + z1 * w, b2 + z2 * (w * vf))
+        wv = err.vel_white_mps
+        z0, z1, z2 = rng.normal(0.0, 1.0, 3).tolist()
+        verr = (z0 * wv, z1 * wv, z2 * (wv * vf))
         n, e, d, vn, ve, vd = truth_ned
         lat, lon, h = frame.ned_to_llh(n + perr[0], e + perr[1], d + perr[2])
-        sd = self._axes(err, err.sigma_m) * self._sd_scale  # north, east, down (= up)
-        sdv = self._axes(err, err.vel_white_mps) * self._sd_scale * 1.3
+        k = self._sd_scale
+        sg = err.sigma_m
+        sd = (sg * k, sg * k, (sg * vf) * k)  # north, east, down (= up)
+        sdv = (wv * k * 1.3, wv * k * 1.3, (wv * vf) * k * 1.3)
         r = self._rho
         ns = int(round(self._num_sats)) - (4 if state == "single" else 0)
         ns = max(ns, 5 if state != "single" else 4)
@@ -267,4 +279,4 @@ class GnssReceiver:
         )
         self.epochs += 1
         return GnssEpoch(rover=self.rover, epoch_unix_s=epoch_unix_s, emit_unix_s=epoch_unix_s + cfg.latency_s,
-                         state=state, solution=sol, error_ned_m=(float(perr[0]), float(perr[1]), float(perr[2])))
+                         state=state, solution=sol, error_ned_m=perr)
