@@ -329,13 +329,17 @@ class PlatformEstimator:
                              forecast_down_m=[], rtk_fix="none", rtk_age_s=0.0, sd_pos_m=0.0)
         age = now - self._t
         horizon = min(max(age, 0.0), p.max_predict_s)
-        fh, qh = self._horizontal_model(horizon)
-        xh = fh @ self._h.x
-        ph = fh @ self._h.p @ fh.T + qh
-        fv, _ = self._vertical_model(horizon)
-        xv = fv @ self._v.x
-        n, e, vn, ve = (float(v) for v in xh)
-        mean, heave, heave_rate = (float(v) for v in xv)
+        # the models' products written out in plain floats (F = [[I, h I], [0, I]] horizontally, [1] + the
+        # oscillator vertically; only the position variances of F P F' + Q are needed)
+        x0, x1, x2, x3 = self._h.x.tolist()
+        n, e, vn, ve = x0 + horizon * x2, x1 + horizon * x3, x2, x3
+        pm = self._h.p.tolist()
+        qpp = _cv_q_terms(p.q_horizontal_m2ps3, horizon)[0]
+        var_n = pm[0][0] + horizon * (pm[0][2] + pm[2][0]) + horizon * horizon * pm[2][2] + qpp
+        var_e = pm[1][1] + horizon * (pm[1][3] + pm[3][1]) + horizon * horizon * pm[3][3] + qpp
+        (a, b), (c, d) = _oscillator_transition(self._freq.w0_radps, p.heave_damping, horizon)
+        mean, v1, v2 = self._v.x.tolist()
+        heave, heave_rate = a * v1 + b * v2, c * v1 + d * v2
         speed = math.hypot(vn, ve)
         if speed >= p.heading_min_speed_mps:
             self._heading = math.atan2(ve, vn) % (2 * math.pi)
@@ -355,4 +359,4 @@ class PlatformEstimator:
             vn_mps=vn, ve_mps=ve, vd_mps=-heave_rate, down_filtered_m=down_filtered, mean_down_m=mean,
             heave_up_m=heave, heave_sigma_m=self.heave_sigma_m, heading_rad=self._heading, speed_mps=speed,
             forecast_step_s=DECK_FORECAST_STEP_S, forecast_down_m=forecast, rtk_fix=self._last_fix,
-            rtk_age_s=max(age, 0.0), sd_pos_m=math.sqrt(max(0.5 * (ph[0, 0] + ph[1, 1]), 0.0)))
+            rtk_age_s=max(age, 0.0), sd_pos_m=math.sqrt(max(0.5 * (var_n + var_e), 0.0)))
