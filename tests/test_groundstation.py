@@ -209,6 +209,7 @@ def test_scene_panel_with_ground_image_and_inputs(tmp_path):
         assert tuple(sp.vehicle.position) == (20.0, 10.0, 15.0)
         assert tuple(sp.world.position) == (-19.0, -9.0, 0.0)  # follow-ship: deck at the scene origin
         assert sp.vel_arrow.visible and sp.wind_arrow.visible
+        assert sp.wind_label.text == "wind 5.0 m/s"
         assert np.allclose(sp.vel_arrow.points[0, 1] - sp.vel_arrow.points[0, 0], (0.0, 1.0, -0.5))
         sp.set_follow_ship(False)
         assert tuple(sp.world.position) == (0.0, 0.0, 0.0)

@@ -72,6 +72,7 @@ class Zenoh:
 @dataclass
 class Sil:
     launcher: Any
+    log_dir: Path
     url: str
     router: str
     zenoh: Zenoh
@@ -92,10 +93,11 @@ class Sil:
 
 
 @pytest.fixture(scope="module")
-def sil() -> Iterator[Sil]:
+def sil(tmp_path_factory) -> Iterator[Sil]:
     from deckland.sil import Launcher, build_parser
 
-    launcher = Launcher(build_parser().parse_args(SIL_ARGS))
+    log_dir = tmp_path_factory.mktemp("sil_logs")  # each service's log lines: DIR/<service>.log
+    launcher = Launcher(build_parser().parse_args([*SIL_ARGS, "--log-dir", str(log_dir)]))
     extra = Procs()
     session = None
     try:
@@ -120,7 +122,7 @@ def sil() -> Iterator[Sil]:
         subs = [session.declare_subscriber(keys.fsm_state(VEHICLE), on_fsm),
                 session.declare_subscriber(keys.sim_truth(), on_truth),
                 session.declare_subscriber(keys.ALL_PARAMS, on_params)]
-        yield Sil(launcher, f"http://127.0.0.1:{launcher.ports.ui}", router, z, extra)
+        yield Sil(launcher, log_dir, f"http://127.0.0.1:{launcher.ports.ui}", router, z, extra)
         for s in subs:
             s.undeclare()
     finally:
@@ -167,6 +169,24 @@ def status_value(page, label: str) -> str:
 
 def service_row(page, service: str) -> Any:
     return page.locator("tr", has_text=f"{service} ({VEHICLE})").first
+
+
+def plot_value_under_cursor(page, k: int, series: str, at: float = 0.8) -> float | None:
+    """Hover chart ``k`` at ``at`` of its width; the value uPlot's legend shows for ``series`` (None for "--")."""
+    chart = page.locator(".u-over").nth(k)
+    chart.scroll_into_view_if_needed()
+    box = chart.bounding_box()
+    if box is None:
+        return None
+    page.mouse.move(box["x"] + box["width"] * at, box["y"] + box["height"] / 2)
+    page.wait_for_timeout(150)
+    legend = page.locator(".u-legend").nth(k)
+    row = legend.locator("tr", has_text=series).first
+    text = row.locator(".u-value").inner_text() if row.count() else "--"
+    try:
+        return float(text)
+    except ValueError:
+        return None
 
 
 SERVICES = ("controller", "fsm", "mavlink-gateway", "platform-estimator", "sim", "router", "rtk-relay")
@@ -267,10 +287,14 @@ def test_takeoff_land_abort_from_the_browser(sil, page, artefacts):
     assert z.truth is not None and z.truth.vehicle_vd_mps > 0.1, z.truth
     page_h = float(re.search(r"([-\d.]+) m", status_value(page, "Height above deck")).group(1))
     assert page_h < h_hover - 1.0
-    # the wind label shows the sim's wind (6 m/s from the east, with gusts)
+    # the sim reports its wind (6 m/s from the east, with gusts), which the scene's wind label shows (the label is
+    # drawn in WebGL, not in the DOM: look at the screenshot; tests/test_groundstation.py checks its text)
     truth = z.truth
     wind = (truth.wind_n_mps ** 2 + truth.wind_e_mps ** 2) ** 0.5
     assert 2.0 < wind < 12.0 and truth.wind_e_mps < 0, truth
+    close = page.locator(".mantine-Notification-closeButton")  # the "software WebGL" notice hides the scene
+    if close.count():
+        close.first.click()
     shot = artefacts / "groundstation_sil_landing.png"
     page.screenshot(path=str(shot))
     assert shot.stat().st_size > 20000
@@ -286,6 +310,13 @@ def test_takeoff_land_abort_from_the_browser(sil, page, artefacts):
     i = max(k for k, s in enumerate(seq) if s in ("DESCENT", "FINAL"))
     assert "HOVER" in seq[i:], seq
     page.get_by_role("tab", name="Plots").click()
-    time.sleep(2.5)
+    # each chart has data: hovering it makes uPlot's legend show the values under the cursor (not "--")
+    charts = page.locator(".u-over")
+    wait_for(lambda: charts.count() == 4, 10, 0.2, "the four charts")
+    for k, series in enumerate(("horizontal error", "height above deck", "vn", "state")):
+        wait_for(lambda k=k, series=series: plot_value_under_cursor(page, k, series) is not None, 15, 0.5,
+                 f"data in chart {k} ({series})")
+    states = plot_value_under_cursor(page, 3, "state", at=0.95)
+    assert states == pytest.approx(2.0), states  # HOVER is state 2, named on the axis
     page.screenshot(path=str(artefacts / "groundstation_sil_plots.png"))
     page.get_by_role("tab", name="Tuning").click()
