@@ -231,6 +231,7 @@ class Lockstep:
                         "controller": 1.0 / b.controller.rate_hz, "gateway": 1.0 / GATEWAY_LOOP_HZ,
                         "odometry": 1.0 / ODOMETRY_RATE_HZ}
         self._next = dict.fromkeys(self.periods, 0.0)
+        self._due = 0.0  # the earliest of self._next
         self._fsm_next_pub = 0.0
         self.trace = Trace()
 
@@ -330,23 +331,27 @@ class Lockstep:
         t = w.t_s
         now = UNIX0_S + t
         self._gnss(t)
+        te = t + 1e-9
+        if te < self._due:  # nothing else due at this step (the common case at 100 Hz physics)
+            return
         nx, per = self._next, self.periods
         eps = 1e-9
-        if t + eps >= nx["odometry"]:
+        if te >= nx["odometry"]:
             self._odometry(now)
             nx["odometry"] = max(nx["odometry"] + per["odometry"], t - eps)
-        if t + eps >= nx["estimator"]:
+        if te >= nx["estimator"]:
             self._tick_estimator(now)
             nx["estimator"] = max(nx["estimator"] + per["estimator"], t - eps)
-        if t + eps >= nx["fsm"]:
+        if te >= nx["fsm"]:
             self._tick_fsm(now)
             nx["fsm"] = max(nx["fsm"] + per["fsm"], t - eps)
-        if t + eps >= nx["controller"]:
+        if te >= nx["controller"]:
             self._tick_controller(now)
             nx["controller"] = max(nx["controller"] + per["controller"], t - eps)
-        if t + eps >= nx["gateway"]:
+        if te >= nx["gateway"]:
             self._tick_gateway(now)
             nx["gateway"] = max(nx["gateway"] + per["gateway"], t - eps)
+        self._due = min(nx.values())
 
     def run(self, *, wind_mps: float, wind_from_deg: float, sea_state: int, deck_radius_m: float) -> LandingResult:
         ls = self.built.lockstep

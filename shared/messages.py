@@ -55,7 +55,10 @@ class Message(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
             ok = math.isfinite(sum(scalars(self)))
         except (TypeError, OverflowError):  # a value of an unexpected type: the full check says what is wrong
             ok = False
-        self._check_fields(others if ok else self.__struct_fields__)
+        if not ok:
+            self._check_fields(self.__struct_fields__)
+        elif others:
+            self._check_fields(others)
 
     def _check_fields(self, names: tuple[str, ...]) -> None:
         for name in names:
