@@ -114,13 +114,14 @@ def check_1hz(items) -> None:
     assert all(b - a == pytest.approx(1.0, abs=0.01) for a, b in zip(st, st[1:], strict=False))
 
 
-def compare(a: list, b: list, tol_m: float) -> int:
+def compare(a: list, b: list, tol_m: float, same_quality: bool = True) -> int:
     bt = {round(s.sample_time_s, 2): s for s in b}
     common = [(s, bt[round(s.sample_time_s, 2)]) for s in a if round(s.sample_time_s, 2) in bt]
     for x, y in common:
         d = math.dist((x.north_m, x.east_m, x.down_m), (y.north_m, y.east_m, y.down_m))
         assert d < tol_m, (x, y, d)
-        assert x.quality == y.quality
+        if same_quality:
+            assert x.quality == y.quality
     return len(common)
 
 
@@ -147,9 +148,10 @@ def test_llh_and_nmea_from_rtkrcv_then_rtkrcv_restarts(procs, zenoh_router, zses
         check_plausible([s for _, s in realtime_part(nmea, t_start + 3.0)])
         assert all(s.has_velocity and s.source_format == "llh" for s in sols)
         assert compare(sols, [s for _, s in nmea.sols], 0.01) >= 5  # NMEA (outstr2) agrees with llh (outstr1)
-        # rtkrcv's output is deterministic: the captured stream of the same conf agrees
+        # the captured stream of the same conf agrees: to a few cm, since rtkrcv's real-time pairing of base and
+        # rover epochs depends on the machine's timing (on a loaded machine a float epoch moved 1.5 cm)
         cap = RelayCapture.parse(CAPTURE / "rtkrcv_outstr1_llh_vel_tcpsvr52001.txt", "llh")
-        assert compare(sols, cap, 0.01) >= 3
+        assert compare(sols, cap, 0.05, same_quality=False) >= 3
         h = llh.last_health()
         assert h.counters["connected"] == 1 and h.counters["lines_rejected"] == 0 and h.status == "ok"
 
