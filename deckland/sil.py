@@ -26,7 +26,7 @@ from typing import IO, Any
 
 from deckland.shared import keys
 from deckland.shared.codec import DecodeError, decode, encode
-from deckland.shared.messages import CommandResult, ContactEvent, FsmState, OperatorCommand, SimTruth
+from deckland.shared.messages import CommandResult, ContactEvent, FsmState, Health, OperatorCommand, SimTruth
 from deckland.shared.zenoh_config import ZenohSettings, open_session
 
 log = logging.getLogger("deckland.sil")
@@ -209,6 +209,7 @@ class Watch:
     states_seen: list[tuple[float, str, str]] = field(default_factory=list)  # (sim time, state, reason)
     max_error_after_land_m: float = 0.0
     land_sim_time_s: float | None = None
+    sim_counters: dict[str, int] = field(default_factory=dict)  # the sim's Health counters (overruns, resyncs)
 
 
 def _subscribe(session: Any, vehicle: str, w: Watch) -> list[Any]:
@@ -255,12 +256,16 @@ def _subscribe(session: Any, vehicle: str, w: Watch) -> list[Any]:
     def on_result(m: CommandResult) -> None:
         w.results[m.id] = m
 
+    def on_sim_health(m: Health) -> None:
+        w.sim_counters = dict(m.counters)
+
     return [
         session.liveliness().declare_subscriber(keys.ALL_ALIVE, on_alive, history=True),
         session.declare_subscriber(keys.fsm_state(vehicle), typed(FsmState, on_fsm)),
         session.declare_subscriber(keys.sim_truth(), typed(SimTruth, on_truth)),
         session.declare_subscriber(keys.sim_contact(), typed(ContactEvent, on_contact)),
         session.declare_subscriber(keys.fsm_command_result(vehicle), typed(CommandResult, on_result)),
+        session.declare_subscriber(keys.health(keys.SIM, "sim"), typed(Health, on_sim_health)),
     ]
 
 
@@ -401,6 +406,9 @@ class Mission:
                 "retries": f.retries if f else None,
                 "max_horizontal_error_after_land_m": round(self.watch.max_error_after_land_m, 3),
                 "deck_tilt_rad": round(c.deck_tilt_rad, 4) if c else None,
+                # did the simulator keep real time? (resyncs: it fell behind and jumped ahead; a run with resyncs
+                # had gaps in its GNSS streams, which the services rightly treat as stale data)
+                "sim_realtime": {k: self.watch.sim_counters.get(k, 0) for k in ("overruns", "resyncs")},
                 "fsm_states": [{"sim_time_s": round(t, 2), "state": s, "reason": r}
                                for t, s, r in self.watch.states_seen],
                 "services": self.launcher.services(),

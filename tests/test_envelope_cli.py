@@ -66,21 +66,29 @@ def test_lockstep_agrees_with_the_zenoh_sil(tmp_path, seed, wind, wind_dir, sea)
     The SIL's processes tick at their own phases and zenoh adds ~1 ms: the worlds are the same (the seed) but the
     instants differ by tens of ms, so on a heaving deck the closing speed (which depends on the heave's phase at
     contact) agrees less well than the touchdown position (measured: 0.49 against 0.73 m/s at sea state 4, 8 m/s)."""
-    report = tmp_path / "sil.json"
     land_after = 5.0
-    cmd = [sys.executable, "-m", "deckland", "sil", "--headless", "--free-ports", "--quiet", "--no-record",
-           "--land-after", str(land_after), "--until-landed", "--timeout", "200", "--seed", str(seed),
-           "--wind", str(wind), "--wind-dir", str(wind_dir), "--sea-state", str(sea), "--report", str(report)]
-    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
-    try:
-        _, err = proc.communicate(timeout=260)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(10)
-    assert report.is_file(), err[-3000:]
-    sil = json.loads(report.read_text())
+
+    def fly_sil(attempt: int) -> dict:
+        report = tmp_path / f"sil{attempt}.json"
+        cmd = [sys.executable, "-m", "deckland", "sil", "--headless", "--free-ports", "--quiet", "--no-record",
+               "--land-after", str(land_after), "--until-landed", "--timeout", "200", "--seed", str(seed),
+               "--wind", str(wind), "--wind-dir", str(wind_dir), "--sea-state", str(sea), "--report", str(report)]
+        proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                                start_new_session=True)
+        try:
+            _, err = proc.communicate(timeout=260)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait(10)
+        assert report.is_file(), err[-3000:]
+        return json.loads(report.read_text())
+
+    sil = fly_sil(1)
+    if sil["outcome"] != "landed" and sil.get("sim_realtime", {}).get("resyncs", 0) > 0:
+        # the real-time SIL lost real time (a starved machine: GNSS gaps the services rightly treat as stale data,
+        # which the lockstep cannot have): not a sample of the same system; fly it once more
+        sil = fly_sil(2)
     prof = load_profile("default")
     prof["lockstep"] = {**prof.get("lockstep", {}), "land_after_s": land_after}
     lock = fly_landing(prof, wind_mps=wind, sea_state=sea, seed=seed, wind_from_deg=wind_dir, timeout_s=200.0)

@@ -28,7 +28,6 @@ from __future__ import annotations
 import collections
 import functools
 import math
-import operator
 
 import numpy as np
 from deckland.shared.messages import DECK_FORECAST_LEN, DECK_FORECAST_STEP_S, DeckState, RtkFix, RtkSolution
@@ -88,90 +87,29 @@ def _cv_q_terms(q: float, dt: float) -> tuple[float, float, float]:
     return q * (dt**3 / 3.0), q * (dt**2 / 2.0), q * dt
 
 
-# Small dense matrices as lists of rows of floats: at 3 and 4 states, plain Python is several times faster than
-# numpy's per-call overhead (and the BeagleBone's Cortex-A8 pays that overhead dearly).
-Vec = list[float]
-Mat = list[list[float]]
-
-
-def _mm(a: Mat, b: Mat) -> Mat:
-    cols = list(zip(*b, strict=True))
-    return [[sum(map(operator.mul, row, col)) for col in cols] for row in a]
-
-
-def _mv(a: Mat, v: Vec) -> Vec:
-    return [sum(map(operator.mul, row, v)) for row in a]
-
-
-def _tr(a: Mat) -> Mat:
-    return [list(col) for col in zip(*a, strict=True)]
-
-
-def _add(a: Mat, b: Mat) -> Mat:
-    return [[x + y for x, y in zip(ra, rb, strict=True)] for ra, rb in zip(a, b, strict=True)]
-
-
-def _sym(a: Mat) -> Mat:
-    return [[0.5 * (x + y) for x, y in zip(row, col, strict=True)] for row, col in zip(a, zip(*a, strict=True), strict=True)]
-
-
-def _diag(values: Vec) -> Mat:
-    n = len(values)
-    return [[values[i] if i == j else 0.0 for j in range(n)] for i in range(n)]
-
-
-def _eye(n: int) -> Mat:
-    return _diag([1.0] * n)
-
-
-def _inv(a: Mat) -> Mat:
-    """Inverse of a small non-singular matrix (closed form up to 2x2, else Gauss-Jordan with partial pivoting)."""
-    n = len(a)
-    if n == 1:
-        return [[1.0 / a[0][0]]]
-    if n == 2:
-        (p, q), (r, s) = a
-        det = p * s - q * r
-        return [[s / det, -q / det], [-r / det, p / det]]
-    m = [list(row) + [1.0 if i == j else 0.0 for j in range(n)] for i, row in enumerate(a)]
-    for c in range(n):
-        piv = max(range(c, n), key=lambda i: abs(m[i][c]))
-        if m[piv][c] == 0.0:
-            raise ZeroDivisionError("singular matrix")
-        m[c], m[piv] = m[piv], m[c]
-        inv_p = 1.0 / m[c][c]
-        rc = m[c] = [v * inv_p for v in m[c]]
-        for i in range(n):
-            if i != c:
-                f = m[i][c]
-                if f != 0.0:
-                    m[i] = [x - f * y for x, y in zip(m[i], rc, strict=True)]
-    return [row[n:] for row in m]
-
-
 class _Kalman:
-    """Minimal linear Kalman filter with per-component innovation gating (plain-float matrices, see :func:`_mm`)."""
+    """Minimal linear Kalman filter with per-component innovation gating."""
 
-    def __init__(self, x: Vec, p: Mat) -> None:
-        self.x = [float(v) for v in x]
-        self.p = [[float(v) for v in row] for row in p]
+    def __init__(self, x: np.ndarray, p: np.ndarray) -> None:
+        self.x = x.astype(float)
+        self.p = p.astype(float)
 
-    def predict(self, f: Mat, q: Mat) -> None:
-        self.x = _mv(f, self.x)
-        self.p = _sym(_add(_mm(_mm(f, self.p), _tr(f)), q))
+    def predict(self, f: np.ndarray, q: np.ndarray) -> None:
+        self.x = f @ self.x
+        self.p = f @ self.p @ f.T + q
+        self.p = 0.5 * (self.p + self.p.T)
 
-    def innovation(self, h: Mat, z: Vec, r: Mat) -> tuple[Vec, Mat]:
-        nu = [zi - hi for zi, hi in zip(z, _mv(h, self.x), strict=True)]
-        s = _add(_mm(_mm(h, self.p), _tr(h)), r)
+    def innovation(self, h: np.ndarray, z: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        nu = z - h @ self.x
+        s = h @ self.p @ h.T + r
         return nu, s
 
-    def correct(self, h: Mat, nu: Vec, s: Mat, r: Mat) -> None:
-        k = _mm(_mm(self.p, _tr(h)), _inv(s))
-        self.x = [xi + di for xi, di in zip(self.x, _mv(k, nu), strict=True)]
-        kh = _mm(k, h)
-        i_kh = [[(1.0 if i == j else 0.0) - v for j, v in enumerate(row)] for i, row in enumerate(kh)]
-        kt = _tr(k)
-        self.p = _sym(_add(_mm(_mm(i_kh, self.p), _tr(i_kh)), _mm(_mm(k, r), kt)))  # Joseph form
+    def correct(self, h: np.ndarray, nu: np.ndarray, s: np.ndarray, r: np.ndarray) -> None:
+        k = self.p @ h.T @ np.linalg.inv(s)
+        self.x = self.x + k @ nu
+        i_kh = np.eye(len(self.x)) - k @ h
+        self.p = i_kh @ self.p @ i_kh.T + k @ r @ k.T  # Joseph form
+        self.p = 0.5 * (self.p + self.p.T)
 
 
 class HeaveFrequencyEstimator:
@@ -262,21 +200,21 @@ class PlatformEstimator:
     def heave_sigma_m(self) -> float:
         return math.sqrt(self._heave_var)
 
-    def _vertical_model(self, dt: float) -> tuple[Mat, Mat]:
+    def _vertical_model(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         p = self.params
         w0, zeta = self._freq.w0_radps, p.heave_damping
         (a, b), (c, d) = _oscillator_transition(w0, zeta, dt)
-        f = [[1.0, 0.0, 0.0], [0.0, a, b], [0.0, c, d]]
+        f = np.array([[1.0, 0.0, 0.0], [0.0, a, b], [0.0, c, d]])
         sigma = max(self.heave_sigma_m, p.heave_sigma_floor_m)
         q_heave = p.heave_q_scale * 4.0 * zeta * w0**3 * sigma**2
         qpp, qpv, qvv = _cv_q_terms(q_heave, dt)
-        q = [[p.q_mean_down_m2ps * dt, 0.0, 0.0], [0.0, qpp, qpv], [0.0, qpv, qvv]]
+        q = np.array([[p.q_mean_down_m2ps * dt, 0.0, 0.0], [0.0, qpp, qpv], [0.0, qpv, qvv]])
         return f, q
 
-    def _horizontal_model(self, dt: float) -> tuple[Mat, Mat]:
-        f = [[1.0, 0.0, dt, 0.0], [0.0, 1.0, 0.0, dt], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+    def _horizontal_model(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        f = np.array([[1.0, 0.0, dt, 0.0], [0.0, 1.0, 0.0, dt], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
         a, b, c = _cv_q_terms(self.params.q_horizontal_m2ps3, dt)
-        q = [[a, 0.0, b, 0.0], [0.0, a, 0.0, b], [b, 0.0, c, 0.0], [0.0, b, 0.0, c]]
+        q = np.array([[a, 0.0, b, 0.0], [0.0, a, 0.0, b], [b, 0.0, c, 0.0], [0.0, b, 0.0, c]])
         return f, q
 
     # ------------------------------------------------------------------ measurements
@@ -285,11 +223,11 @@ class PlatformEstimator:
         sd_h = max(s.sd_north_m, s.sd_east_m, p.sd_floor_m)
         vel = s.has_velocity and p.use_rtk_velocity
         sd_v = max(s.sd_vel_mps, p.sd_vel_floor_mps) if vel else 3.0
-        self._h = _Kalman([s.north_m, s.east_m, s.vn_mps if vel else 0.0, s.ve_mps if vel else 0.0],
-                          _diag([sd_h**2, sd_h**2, sd_v**2, sd_v**2]))
+        self._h = _Kalman(np.array([s.north_m, s.east_m, s.vn_mps if vel else 0.0, s.ve_mps if vel else 0.0]),
+                          np.diag([sd_h**2, sd_h**2, sd_v**2, sd_v**2]))
         sig = max(self.heave_sigma_m, p.heave_sigma_floor_m, 0.5)
-        self._v = _Kalman([s.down_m, 0.0, -s.vd_mps if vel else 0.0],
-                          _diag([sig**2, sig**2, (sig * self._freq.w0_radps) ** 2 + 0.1]))
+        self._v = _Kalman(np.array([s.down_m, 0.0, -s.vd_mps if vel else 0.0]),
+                          np.diag([sig**2, sig**2, (sig * self._freq.w0_radps) ** 2 + 0.1]))
         self._lp.reset(s.down_m)
         self._freq.reset()
         self._gated_in_row = 0
@@ -323,27 +261,27 @@ class PlatformEstimator:
         sd_vel = max(s.sd_vel_mps, p.sd_vel_floor_mps)
         # horizontal measurement
         if vel:
-            h_h = _eye(4)
-            z_h = [s.north_m, s.east_m, s.vn_mps, s.ve_mps]
-            r_h = _diag([sd_n**2, sd_e**2, sd_vel**2, sd_vel**2])
+            h_h = np.eye(4)
+            z_h = np.array([s.north_m, s.east_m, s.vn_mps, s.ve_mps])
+            r_h = np.diag([sd_n**2, sd_e**2, sd_vel**2, sd_vel**2])
         else:
-            h_h = _eye(4)[:2]
-            z_h = [s.north_m, s.east_m]
-            r_h = _diag([sd_n**2, sd_e**2])
+            h_h = np.eye(4)[:2]
+            z_h = np.array([s.north_m, s.east_m])
+            r_h = np.diag([sd_n**2, sd_e**2])
         # vertical measurement: down = mean - heave ; vd = -heave_rate
         if vel:
-            h_v = [[1.0, -1.0, 0.0], [0.0, 0.0, -1.0]]
-            z_v = [s.down_m, s.vd_mps]
-            r_v = _diag([sd_d**2, sd_vel**2])
+            h_v = np.array([[1.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+            z_v = np.array([s.down_m, s.vd_mps])
+            r_v = np.diag([sd_d**2, sd_vel**2])
         else:
-            h_v = [[1.0, -1.0, 0.0]]
-            z_v = [s.down_m]
-            r_v = _diag([sd_d**2])
+            h_v = np.array([[1.0, -1.0, 0.0]])
+            z_v = np.array([s.down_m])
+            r_v = np.diag([sd_d**2])
         nu_h, s_h = hk.innovation(h_h, z_h, r_h)
         nu_v, s_v = vk.innovation(h_v, z_v, r_v)
         # gate on the positions (the first 2 horizontal components and the first vertical one)
         pos_nu = [nu_h[0], nu_h[1], nu_v[0]]
-        pos_sd = [math.sqrt(s_h[0][0]), math.sqrt(s_h[1][1]), math.sqrt(s_v[0][0])]
+        pos_sd = [math.sqrt(s_h[0, 0]), math.sqrt(s_h[1, 1]), math.sqrt(s_v[0, 0])]
         if any(abs(n) > max(p.gate_sigma * sd, p.gate_min_m) for n, sd in zip(pos_nu, pos_sd, strict=True)):
             self.counters["rejected_jump"] += 1
             self._gated_in_row += 1
@@ -393,14 +331,14 @@ class PlatformEstimator:
         horizon = min(max(age, 0.0), p.max_predict_s)
         # the models' products written out in plain floats (F = [[I, h I], [0, I]] horizontally, [1] + the
         # oscillator vertically; only the position variances of F P F' + Q are needed)
-        x0, x1, x2, x3 = self._h.x
+        x0, x1, x2, x3 = self._h.x.tolist()
         n, e, vn, ve = x0 + horizon * x2, x1 + horizon * x3, x2, x3
-        pm = self._h.p
+        pm = self._h.p.tolist()
         qpp = _cv_q_terms(p.q_horizontal_m2ps3, horizon)[0]
         var_n = pm[0][0] + horizon * (pm[0][2] + pm[2][0]) + horizon * horizon * pm[2][2] + qpp
         var_e = pm[1][1] + horizon * (pm[1][3] + pm[3][1]) + horizon * horizon * pm[3][3] + qpp
         (a, b), (c, d) = _oscillator_transition(self._freq.w0_radps, p.heave_damping, horizon)
-        mean, v1, v2 = self._v.x
+        mean, v1, v2 = self._v.x.tolist()
         heave, heave_rate = a * v1 + b * v2, c * v1 + d * v2
         speed = math.hypot(vn, ve)
         if speed >= p.heading_min_speed_mps:
