@@ -87,12 +87,26 @@ def _cv_q_terms(q: float, dt: float) -> tuple[float, float, float]:
     return q * (dt**3 / 3.0), q * (dt**2 / 2.0), q * dt
 
 
+#: constant matrices of the filters (never modified in place)
+_EYE = {n: np.eye(n) for n in (2, 3, 4)}
+_H_POS_VEL = np.eye(4)
+_H_POS = np.eye(4)[:2]
+_H_DOWN_VD = np.array([[1.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+_H_DOWN = np.array([[1.0, -1.0, 0.0]])
+
+
 class _Kalman:
     """Minimal linear Kalman filter with per-component innovation gating."""
 
     def __init__(self, x: np.ndarray, p: np.ndarray) -> None:
         self.x = x.astype(float)
         self.p = p.astype(float)
+
+    def copy(self) -> _Kalman:
+        """A filter with the same state (the operations below never modify arrays in place: no copy needed)."""
+        k = _Kalman.__new__(_Kalman)
+        k.x, k.p = self.x, self.p
+        return k
 
     def predict(self, f: np.ndarray, q: np.ndarray) -> None:
         self.x = f @ self.x
@@ -107,7 +121,7 @@ class _Kalman:
     def correct(self, h: np.ndarray, nu: np.ndarray, s: np.ndarray, r: np.ndarray) -> None:
         k = self.p @ h.T @ np.linalg.inv(s)
         self.x = self.x + k @ nu
-        i_kh = np.eye(len(self.x)) - k @ h
+        i_kh = _EYE[len(self.x)] - k @ h
         self.p = i_kh @ self.p @ i_kh.T + k @ r @ k.T  # Joseph form
         self.p = 0.5 * (self.p + self.p.T)
 
@@ -250,8 +264,8 @@ class PlatformEstimator:
         dt = s.sample_time_s - self._t
         fh, qh = self._horizontal_model(dt)
         fv, qv = self._vertical_model(dt)
-        hk = _Kalman(self._h.x, self._h.p)
-        vk = _Kalman(self._v.x, self._v.p)
+        hk = self._h.copy()
+        vk = self._v.copy()
         hk.predict(fh, qh)
         vk.predict(fv, qv)
 
@@ -261,20 +275,20 @@ class PlatformEstimator:
         sd_vel = max(s.sd_vel_mps, p.sd_vel_floor_mps)
         # horizontal measurement
         if vel:
-            h_h = np.eye(4)
+            h_h = _H_POS_VEL
             z_h = np.array([s.north_m, s.east_m, s.vn_mps, s.ve_mps])
             r_h = np.diag([sd_n**2, sd_e**2, sd_vel**2, sd_vel**2])
         else:
-            h_h = np.eye(4)[:2]
+            h_h = _H_POS
             z_h = np.array([s.north_m, s.east_m])
             r_h = np.diag([sd_n**2, sd_e**2])
         # vertical measurement: down = mean - heave ; vd = -heave_rate
         if vel:
-            h_v = np.array([[1.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+            h_v = _H_DOWN_VD
             z_v = np.array([s.down_m, s.vd_mps])
             r_v = np.diag([sd_d**2, sd_vel**2])
         else:
-            h_v = np.array([[1.0, -1.0, 0.0]])
+            h_v = _H_DOWN
             z_v = np.array([s.down_m])
             r_v = np.diag([sd_d**2])
         nu_h, s_h = hk.innovation(h_h, z_h, r_h)
