@@ -86,7 +86,7 @@ def main() -> int:
             gs_pid = gs.p.pid
             url = f"http://127.0.0.1:{ui_port}"
         else:
-            sil = Child([py, "-m", "deckland", "sil", "--free-ports", "--quiet"])
+            sil = Child([py, "-m", "deckland", "sil", "--free-ports", "--quiet", "--no-record"])
             children.append(sil)
 
             def found():

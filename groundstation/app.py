@@ -197,7 +197,7 @@ class GroundStation:
         with self.tuning_tab:
             self.tuning = TuningPanel(gui, self.send_params)
         with side.add_tab("Plots", viser.Icon.CHART_LINE):
-            self.plots = PlotsPanel(gui)
+            self.plots = PlotsPanel(gui, self.params.plot_window_s)
         self.logs: LogsPanel | None = None
         if self.log_dir is not None:
             with side.add_tab("Logs", viser.Icon.DATABASE):

@@ -18,9 +18,14 @@ _EMPTY = (np.zeros(2), np.full(2, np.nan))
 
 
 class PlotsPanel:
-    def __init__(self, gui: viser.GuiApi) -> None:
+    """The x axis is fixed at [-window_s, 0] s (now at the right edge). Not uPlot's auto x range: viser's client keeps
+    an auto x range *relative* to the data's extent across updates, and a chart that first got data while its tab was
+    hidden stayed on a range that showed only the newest sample (seen in a browser during a SIL landing)."""
+
+    def __init__(self, gui: viser.GuiApi, window_s: float = 180.0) -> None:
         t = uplot.Series(label="t [s]")
-        scales = {"x": uplot.Scale(time=False, auto=True)}
+        self.window_s = float(window_s)
+        scales = x_scale(self.window_s)
         common: dict = dict(aspect=1.9, scales=scales)
         self.err: viser.GuiUplotHandle = gui.add_uplot(
             (*_EMPTY,), (t, _series("horizontal error [m]", "#c62828")), title="Horizontal error to deck centre [m]",
@@ -40,7 +45,20 @@ class PlotsPanel:
             axes=fsm_axes(),
             **{**common, "scales": {**scales, "y": uplot.Scale(auto=False, range=(-0.5, len(FSM_STATES) - 0.5))}})
 
+    @property
+    def handles(self) -> tuple[viser.GuiUplotHandle, ...]:
+        return (self.err, self.height, self.vel, self.fsm)
+
+    def set_window(self, window_s: float) -> None:
+        """A new ``plot_window_s``: the x axes follow."""
+        if float(window_s) == self.window_s:
+            return
+        self.window_s = float(window_s)
+        for h in self.handles:
+            h.scales = {**dict(h.scales or {}), **x_scale(self.window_s)}
+
     def update(self, history: History, now: float, window_s: float) -> None:
+        self.set_window(window_s)
         cols = history.columns(since_t=now - window_s)
         t = cols["t"] - now
         for handle, names in ((self.err, ("horizontal_error_m",)), (self.height, ("height_above_deck_m", "heave_up_m")),
@@ -48,6 +66,10 @@ class PlotsPanel:
             data = finite_rows(t, *(cols[n] for n in names))
             if data is not None:
                 handle.data = data
+
+
+def x_scale(window_s: float) -> dict[str, uplot.Scale]:
+    return {"x": uplot.Scale(time=False, auto=False, range=(-float(window_s), 0.0))}
 
 
 def fsm_axes() -> tuple[uplot.Axis, uplot.Axis]:

@@ -185,6 +185,30 @@ def test_fsm_plot_axis_names_every_state():
     assert list(y["values"]) == FSM_STATES and list(y["splits"]) == list(range(len(FSM_STATES)))
 
 
+def test_plots_x_axis_is_the_window_and_follows_it():
+    """A fixed x range [-window, 0] (viser's client mishandles an auto x range across updates; see plots.py)."""
+    import viser
+    from conftest import free_port
+    from deckland.groundstation.plots import PlotsPanel
+    from deckland.groundstation.state import History
+
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        panel = PlotsPanel(server.gui, 60.0)
+        for h in panel.handles:
+            assert tuple(h.scales["x"]["range"]) == (-60.0, 0.0) and h.scales["x"]["auto"] is False
+        hist = History(100)
+        for k in range(20):
+            hist.append((100.0 + 0.1 * k, 1.0, 2.0, 0.0, 0.1, 0.2, 0.3, 2.0))
+        panel.update(hist, 102.0, 30.0)
+        assert tuple(panel.fsm.scales["x"]["range"]) == (-30.0, 0.0)
+        assert tuple(panel.fsm.scales["y"]["range"]) == (-0.5, 8.5)  # the y scale is kept
+        t, state = panel.fsm.data
+        assert t[-1] == pytest.approx(-0.1) and set(state.tolist()) == {2.0}
+    finally:
+        server.stop()
+
+
 def test_scene_panel_with_ground_image_and_inputs(tmp_path):
     """Build the real scene on a real viser server (no browser) and feed it one update."""
     import imageio.v3 as iio

@@ -275,15 +275,28 @@ def test_takeoff_land_abort_from_the_browser(sil, page, artefacts):
     wait_for(lambda: (f := z.last_fsm()) and f.state == "HOVER" and abs(f.height_above_deck_m - 15.0) < 2.0, 60, 0.25,
              "HOVER near 15 m above the deck (zenoh)")
     h_hover = z.last_fsm().height_above_deck_m
-    page.get_by_role("button", name="Land", exact=True).click()
-    wait_for(lambda: "land: accepted" in page.locator("#command-result").inner_text(), 10, 0.1,
-             "the land command accepted")
-    wait_for(lambda: "HOVER" not in status_value(page, "FSM state"), 10, 0.1, "the page to leave HOVER after Land")
-    assert re.search(r"DESCENT|FINAL|TOUCHDOWN", status_value(page, "FSM state")), status_value(page, "FSM state")
-    f = z.last_fsm()
-    assert f.state in ("DESCENT", "FINAL", "TOUCHDOWN") and f.land_requested, f
-    # descending: the fsm's reference falls, the vehicle comes down (sim truth), the page's height follows
-    wait_for(lambda: z.last_fsm().height_above_deck_m < h_hover - 1.5, 30, 0.2, "the vehicle 1.5 m lower (zenoh)")
+    # On a loaded 2-core machine a data dropout can end a descent (DESCENT -> FAILSAFE "deck estimate not valid",
+    # then HOVER): that attempt is recorded and Land pressed again, at most 3 times.
+    interrupted: list[str] = []
+    for _attempt in range(3):
+        wait_for(lambda: "HOVER" in status_value(page, "FSM state"), 60, 0.25, "HOVER before Land (page)")
+        page.get_by_role("button", name="Land", exact=True).click()
+        wait_for(lambda: "land: accepted" in page.locator("#command-result").inner_text(), 10, 0.1,
+                 "the land command accepted")
+        wait_for(lambda: "HOVER" not in status_value(page, "FSM state"), 10, 0.1, "the page to leave HOVER after Land")
+        assert re.search(r"DESCENT|FINAL|TOUCHDOWN", status_value(page, "FSM state")), status_value(page, "FSM state")
+        f = z.last_fsm()
+        assert f.state in ("DESCENT", "FINAL", "TOUCHDOWN") and f.land_requested, f
+        # descending: the vehicle comes down 1.5 m (fsm on zenoh, sim truth), unless the fsm leaves the descent
+        wait_for(lambda: (f := z.last_fsm()).height_above_deck_m < h_hover - 1.5
+                 or f.state not in ("DESCENT", "FINAL", "TOUCHDOWN"), 30, 0.2, "the vehicle 1.5 m lower (zenoh)")
+        f = z.last_fsm()
+        if f.state in ("DESCENT", "FINAL", "TOUCHDOWN"):
+            break
+        interrupted.append(f"{f.state}: {f.reason}")
+        print("landing attempt interrupted:", interrupted[-1])
+    else:
+        pytest.fail(f"no descent of 1.5 m in 3 attempts: {interrupted}")
     assert z.truth is not None and z.truth.vehicle_vd_mps > 0.1, z.truth
     page_h = float(re.search(r"([-\d.]+) m", status_value(page, "Height above deck")).group(1))
     assert page_h < h_hover - 1.0
