@@ -235,6 +235,19 @@ def test_happy_path_idle_to_landed_on_a_heaving_deck():
     assert all(m.data_ok for m in r.msgs)
 
 
+def test_the_push_is_gentle_on_a_calm_deck():
+    """On a still deck the push uses touchdown_descent_calm_mps (the heaving deck above: touchdown_descent_mps),
+    longer than the 6 s forecast: the predictive policy takes the calm deck as still after the forecast's end."""
+    r = Run(heave_amp_m=0.0)
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.LANDED), 150, "LANDED")
+    td = [m for m in r.msgs if m.state == "TOUCHDOWN"]
+    assert td and all(m.descent_rate_mps == pytest.approx(r.p.touchdown_descent_calm_mps) for m in td)
+    assert r.p.touchdown_descent_calm_mps < r.p.touchdown_descent_mps
+    assert r.w.contact_vd is not None and r.w.contact_vd < r.p.touchdown_descent_calm_mps + 0.15
+
+
 def test_thesis_policy_also_lands_on_a_calm_deck_with_sim_time_from_zero():
     r = Run(FsmParams(permission_policy="thesis"), heave_amp_m=0.0, t0=0.0)  # lockstep: simulated seconds
     r.to_hover()

@@ -106,7 +106,8 @@ def heave_rise_mps(t: float) -> float:
 
 
 def test_predictive_permits_only_in_the_quiet_window_of_a_sinusoidal_heave():
-    p = FsmParams()
+    # the kinematic push model: no deck rise during the whole push (the response model's tests are further down)
+    p = FsmParams(vehicle_response_model=False)
     pol = PredictivePermission(p)
     trace = run_policy(pol, heave_down, 2 * PERIOD)
     permitted = [t for t, ok in trace if ok]
@@ -132,7 +133,7 @@ def pol_detail_ok(pol) -> bool:
 
 def test_thesis_permits_before_the_surge_where_predictive_refuses():
     """Defect (c): after 3 s of falling deck the thesis permits at the bottom, just before the surge."""
-    p = FsmParams()
+    p = FsmParams(vehicle_response_model=False)
     thesis = run_policy(ThesisPermission(p), heave_down, 2 * PERIOD)
     pred = dict(run_policy(PredictivePermission(p), heave_down, 2 * PERIOD))
     bottom = PERIOD + 0.75 * PERIOD
@@ -142,7 +143,8 @@ def test_thesis_permits_before_the_surge_where_predictive_refuses():
 
 
 def test_predictive_refuses_a_steadily_rising_deck_and_permits_a_still_one():
-    p = FsmParams()
+    # the kinematic push model (vehicle_response_model off: the vehicle descends at the push rate at once)
+    p = FsmParams(vehicle_response_model=False, touchdown_descent_calm_mps=0.6)
     pol = PredictivePermission(p)
     assert not pol.step(deck_at(T0, lambda t: -0.5 * (t - T0)), T0)
     assert "rise" in pol.detail
@@ -162,7 +164,7 @@ def test_predictive_refuses_a_slow_push_that_outlasts_the_forecast():
 def test_predictive_closing_speed_limit():
     # with no deck tracking, a deck rising 0.25 m/s (allowed) plus a 0.8 m/s push closes at 1.05 m/s
     p = FsmParams(deck_tracking_fraction=0.0, touchdown_descent_mps=0.8, max_closing_speed_mps=1.0,
-                  max_deck_rise_mps=0.3)
+                  max_deck_rise_mps=0.3, vehicle_response_model=False)
     pol = PredictivePermission(p)
     assert not pol.step(deck_at(T0, lambda t: -0.25 * (t - T0)), T0)
     assert "closing" in pol.detail and pol.closing_mps == pytest.approx(1.05, abs=1e-6)
@@ -181,3 +183,104 @@ def test_predictive_refuses_without_forecast_invalid_or_old():
 def test_make_policy_selects_by_param():
     assert make_policy(FsmParams(permission_policy="thesis")).name == "thesis"
     assert make_policy(FsmParams()).name == "predictive"
+
+
+# ---------------------------------------------------------------------------------------------- vehicle response
+
+
+def test_response_model_on_a_still_deck_includes_the_vehicles_lag_and_the_gentle_calm_push():
+    p = FsmParams()
+    pol = PredictivePermission(p)
+    assert pol.step(deck_at(T0, lambda t: 0.0), T0, height_m=2.0, vehicle_vd_mps=0.0)
+    rate = p.touchdown_descent_calm_mps  # a calm deck: the gentle push, longer than the 6 s forecast
+    assert pol.closing_mps == pytest.approx(rate, abs=0.02)
+    # contact later than the kinematic model's latency + 2 m / rate: the command's delay and the velocity lag
+    kinematic = p.decision_latency_s + 2.0 / rate
+    assert kinematic + 0.5 * (p.vehicle_delay_s + p.vehicle_lag_s) < pol.contact_in_s < kinematic + 1.5
+    # from 1 m the contact comes earlier
+    assert pol.step(deck_at(T0, lambda t: 0.0), T0, height_m=1.0, vehicle_vd_mps=0.0)
+    assert pol.contact_in_s < kinematic - 2.0
+
+
+def test_touchdown_rate_is_gentle_on_a_calm_deck_and_fast_on_a_rough_one():
+    from deckland.services.fsm.policies import touchdown_rate_mps
+
+    p = FsmParams(touchdown_descent_mps=0.6, touchdown_descent_calm_mps=0.3, calm_heave_sigma_m=0.05,
+                  rough_heave_sigma_m=0.25)
+    still = deck_at(T0, lambda t: 0.0)
+    assert touchdown_rate_mps(p, still) == pytest.approx(0.3)
+    assert touchdown_rate_mps(p, deck_at(T0, heave_down)) == pytest.approx(0.6)  # 1 m heave: forecast sd > 0.25
+    assert touchdown_rate_mps(p, None) == pytest.approx(0.6)
+    half = deck_at(T0, lambda t: -0.2 * math.sin(W * t))  # forecast sd about 0.15 m: half way
+    assert 0.35 < touchdown_rate_mps(p, half) < 0.55
+    # never faster than touchdown_descent_mps (the thesis's 0.1 m/s stays 0.1)
+    assert touchdown_rate_mps(FsmParams(touchdown_descent_mps=0.1), still) == pytest.approx(0.1)
+
+
+def _fly_push(p: FsmParams, down_of, t_perm: float, gap_m: float, rate: float) -> float:
+    """Truth: the push flown by a vehicle with the ArduCopter-like lag, delay and 1 m/s^2 limit, which tracked the
+    deck's heave before (velocity = deck's), on the true deck; returns the closing speed at contact."""
+    h = 0.01
+
+    def vd(t: float) -> float:
+        return (down_of(t + 1e-3) - down_of(t - 1e-3)) / 2e-3
+
+    t, v, gap = t_perm, vd(t_perm), gap_m
+    t_push = t_perm + p.decision_latency_s
+    while gap > 0:
+        tc = t - p.vehicle_delay_s
+        cmd = vd(tc + p.push_heave_lead_s) + (rate if tc >= t_push else 0.0)
+        acc = min(max((cmd - v) / p.vehicle_lag_s, -p.vehicle_max_accel_mps2), p.vehicle_max_accel_mps2)
+        v += acc * h
+        gap -= (v - vd(t)) * h
+        t += h
+    return v - vd(t)
+
+
+def test_response_model_permits_only_pushes_a_lagging_vehicle_flies_softly():
+    """On sinusoidal heaves up to 1.6 m/s^2 (more than the vehicle's 1 m/s^2), every push the response model permits
+    closes below max_closing_speed_mps when flown by a vehicle with the ArduCopter-like lag, delay and acceleration
+    limit; and it finds more quiet windows than the kinematic model, whose deck-rise check spans the whole push."""
+    for amp, period in ((1.0, 8.0), (1.5, 6.0), (1.0, 5.0)):
+        w = 2 * math.pi / period
+
+        def down(t: float, amp: float = amp, w: float = w) -> float:
+            return -amp * math.sin(w * (t - T0))
+
+        new = FsmParams(forecast_error_growth_1ps=0.0)
+        old = FsmParams(vehicle_response_model=False)
+        n_old = n_new = 0
+        for k in range(int(2 * period / 0.1)):  # two periods
+            t = T0 + 0.1 * k
+            deck = deck_at(t, down)
+            n_old += PredictivePermission(old).step(deck, t)
+            pol = PredictivePermission(new)
+            v_deck = (down(t + 1e-3) - down(t - 1e-3)) / 2e-3
+            if pol.step(deck, t, height_m=2.0, vehicle_vd_mps=v_deck):
+                n_new += 1
+                closing = _fly_push(new, down, t, 2.0, new.touchdown_descent_mps)
+                assert closing < new.max_closing_speed_mps, (amp, period, k, pol.detail, closing)
+                assert abs(closing - pol.closing_mps) < 0.25, (amp, period, k, pol.detail, closing)
+        assert n_new > n_old, (amp, period, n_new, n_old)
+
+
+def test_forecast_margin_grows_with_the_horizon():
+    """The same push is refused once the forecast's error margin (growing with the time to contact) is counted."""
+    amp, w = 1.0, 2 * math.pi / 8.0
+
+    def down(t: float) -> float:
+        return -amp * math.sin(w * (t - T0))
+
+    strict = FsmParams(forecast_error_growth_1ps=1.0)
+    lax = FsmParams(forecast_error_growth_1ps=0.0)
+    n_strict = n_lax = 0
+    for k in range(160):
+        t = T0 + 0.1 * k
+        v_deck = (down(t + 1e-3) - down(t - 1e-3)) / 2e-3
+        n_lax += PredictivePermission(lax).step(deck_at(t, down), t, height_m=2.0, vehicle_vd_mps=v_deck)
+        pol = PredictivePermission(strict)
+        ok = pol.step(deck_at(t, down), t, height_m=2.0, vehicle_vd_mps=v_deck)
+        n_strict += ok
+        if not ok and "margin" in pol.detail:
+            assert pol.closing_mps is not None and pol.closing_mps <= strict.max_closing_speed_mps + 1.0
+    assert n_lax > 0 and n_strict < n_lax

@@ -15,7 +15,9 @@ DESCENT[2] reference lowered at ``descent_rate_mps`` down to the small cylinder'
 FINAL [3]  raw deck, reference lowered at ``final_descent_rate_mps`` to the hold height ``small_cylinder_bottom_m``
            and held. Leaving the small cylinder's radius -> back to DESCENT (a retry). Held at the hold height inside
            the radius for ``final_hold_s`` *and* land permission from the policy -> TOUCHDOWN.
-TOUCHDOWN  [4] raw deck, ``touchdown`` set: the reference falls at ``touchdown_descent_mps`` relative to the deck.
+TOUCHDOWN  [4] raw deck, ``touchdown`` set: the reference falls relative to the deck at the push rate, fixed at the
+           push's start from the deck's heave (``policies.touchdown_rate_mps``: ``touchdown_descent_calm_mps`` on a
+           calm deck, ``touchdown_descent_mps`` on a rough one).
            Contact -> disarm (force_disarm if refused) -> LANDED. Before contact: stale/unfixed data, leaving the deck
            radius, a hold/abort command or the timeout -> ABORT (climb). There *is* a way back (fix of "no way back").
 LANDED     on the deck after a landing, disarmed. Not engaged. ``takeoff`` allowed again.
@@ -39,8 +41,9 @@ Fixes of the thesis's defects (each tested in tests/test_fsm_core.py):
 (b) DESCENT jumping to TOUCHDOWN (Fig 6.16): TOUCHDOWN is entered only from FINAL, only after holding at the hold
     height inside the small cylinder for ``final_hold_s``; every state entry resets the state's timers and counters,
     and the permission policy is reset on entering FINAL.
-(c)/(d) permission just before a surge / 20 s final descent: the push is fast (``touchdown_descent_mps``, default
-    0.6 m/s relative to the deck, 3.3 s from 2 m) and the "predictive" policy times it on the deck forecast.
+(c)/(d) permission just before a surge / 20 s final descent: the push is fast on a heaving deck
+    (``touchdown_descent_mps``, default 0.6 m/s relative to the deck, 3.3 s from 2 m; gentler on a calm one) and the
+    "predictive" policy times it on the deck forecast, simulating the vehicle's vertical response.
 
 Safety rules: the reference is never below the small cylinder's top while data is unhealthy (checked again on the
 output of every tick), descending is decided from RTK only (the autopilot odometry, shifted into the RTK frame while
@@ -78,7 +81,7 @@ from deckland.shared.messages import (
 )
 
 from .params import FsmParams
-from .policies import PredictivePermission, ThesisPermission, make_policy
+from .policies import PredictivePermission, ThesisPermission, make_policy, touchdown_rate_mps
 
 SERVICE = "fsm"
 
@@ -208,6 +211,7 @@ class LandingFsm:
         self._contact_s: float | None = None
         self._odo_offset_down_m: float | None = None
         self._last_height: tuple[float, float] | None = None  # (time, height) for a closing-speed fallback
+        self._deck_seen: DeckState | None = None  # the fresh deck estimate of this tick (None: not healthy)
         self._out_cmds: list[AutopilotCommand] = []
         self._out_results: list[CommandResult] = []
         self._out_transitions: list[Transition] = []
@@ -525,7 +529,14 @@ class LandingFsm:
                 self._seen.pop(next(iter(self._seen)))
             self._handle_command(cmd, now)
         deck_fresh = inputs.deck if self.health.deck_ok else None
-        policy_ok = self.policy.step(deck_fresh, now)
+        self._deck_seen = deck_fresh
+        if isinstance(self.policy, PredictivePermission):
+            g = self.geo
+            veh_vd = (g.closing_mps + deck_fresh.vd_mps) if (deck_fresh is not None and g.closing_mps is not None) \
+                else None
+            policy_ok = self.policy.step(deck_fresh, now, height_m=g.height_m, vehicle_vd_mps=veh_vd)
+        else:
+            policy_ok = self.policy.step(deck_fresh, now)
         self.permission = True if self.state == State.TOUCHDOWN else policy_ok
         # a transition inside a tick runs the new state once more (dt = 0), so that the published reference
         # always belongs to the published state
@@ -656,8 +667,11 @@ class LandingFsm:
             if self._t.get("started") is None:
                 self._t["started"] = 1.0
                 self._ref_m = min(self._ref_m, h) if h is not None else self._ref_m
-            self._ref_m = max(TOUCHDOWN_REF_FLOOR_M, self._ref_m - p.touchdown_descent_mps * dt)
-            self._rate_mps = p.touchdown_descent_mps
+            if "rate" not in self._t:  # the push's rate, fixed at its start (as the permission predicted it)
+                self._t["rate"] = touchdown_rate_mps(p, self._deck_seen)
+            rate = self._t["rate"]
+            self._ref_m = max(TOUCHDOWN_REF_FLOOR_M, self._ref_m - rate * dt)
+            self._rate_mps = rate
             if self._contact_s is None:
                 contact_now = hl.link_ok and hl.on_ground
                 if not contact_now and h is not None and g.closing_mps is not None:

@@ -37,6 +37,12 @@ class FsmParams(Params, kw_only=True):
     final_descent_rate_mps: Float("m/s", 0.05, 2.0, "FINAL: rate down to the hold height (raw deck)") = 0.3
     touchdown_descent_mps: Float("m/s", 0.05, 2.5,
                                  "TOUCHDOWN: descent rate relative to the deck (thesis 0.1, fix (d): 0.6-1.0)") = 0.6
+    touchdown_descent_calm_mps: Float("m/s", 0.05, 2.5, "TOUCHDOWN: descent rate relative to the deck on a calm "
+                                      "deck (heave sigma <= calm_heave_sigma_m); between calm and rough "
+                                      "interpolated, from rough_heave_sigma_m on touchdown_descent_mps") = 0.3
+    calm_heave_sigma_m: Float("m", 0.0, 10.0, "Deck heave sigma up to which the push uses "
+                              "touchdown_descent_calm_mps") = 0.05
+    rough_heave_sigma_m: Float("m", 0.0, 10.0, "Deck heave sigma from which the push uses touchdown_descent_mps") = 0.25
     climb_rate_mps: Float("m/s", 0.1, 4.0, "Rate at which the reference is raised (HOVER, ABORT, FAILSAFE)") = 1.0
 
     # ---------------------------------------------------------------- timers (thesis sec 5.4.3)
@@ -103,6 +109,19 @@ class FsmParams(Params, kw_only=True):
     contact_margin_s: Float("s", 0.0, 3.0, "predictive: time after predicted contact still checked for deck rise") = 0.5
     max_forecast_latency_s: Float("s", 0.0, 3.0, "predictive: forecasts older than this are refused") = 1.0
     vehicle_max_descent_mps: Float("m/s", 0.5, 5.0, "predictive: vehicle descent speed limit (Table 2.1: 2.5)") = 2.5
+    vehicle_response_model: Bool("predictive: simulate the vehicle's vertical response during the push (velocity "
+                                 "loop lag + delay + acceleration limit, from its measured height and vertical "
+                                 "velocity); off: it follows deck_tracking_fraction of the deck at once") = True
+    vehicle_lag_s: Float("s", 0.0, 3.0, "predictive: time constant of the autopilot's vertical velocity loop") = 0.35
+    vehicle_delay_s: Float("s", 0.0, 3.0, "predictive: transport delay of a velocity command") = 0.36
+    vehicle_max_accel_mps2: Float("m/s^2", 0.1, 20.0, "predictive: vertical acceleration limit of the vehicle") = 1.0
+    push_heave_lead_s: Float("s", 0.0, 3.0, "predictive: how far ahead the controller takes the deck's heave rate "
+                             "during the push (its heave_lead_s)") = 0.6
+    max_contact_in_s: Float("s", 0.5, 30.0, "predictive: contact must be predicted within this time (the forecast "
+                            "is not trusted further; a calm deck is taken as still after its end)") = 10.0
+    forecast_error_growth_1ps: Float("1/s", 0.0, 5.0, "predictive: the predicted closing speed gets a margin of this "
+                                     "times the horizon (s) times the deck's rms heave rate (the forecast's error "
+                                     "grows with the horizon)") = 0.1
 
     def __post_init__(self) -> None:
         problems = []
@@ -112,5 +131,7 @@ class FsmParams(Params, kw_only=True):
             problems.append("takeoff_handover_m must not exceed takeoff_alt_m")
         if self.landed_height_m >= self.small_cylinder_bottom_m:
             problems.append("landed_height_m must be below small_cylinder_bottom_m")
+        if self.rough_heave_sigma_m < self.calm_heave_sigma_m:
+            problems.append("rough_heave_sigma_m must not be below calm_heave_sigma_m")
         if problems:
             raise ValueError("; ".join(problems))

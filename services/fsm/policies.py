@@ -16,15 +16,53 @@ as ``deck.sample_time_s`` on the airborne computer). Neither does I/O or reads a
   stays below ``max_deck_rise_mps`` from the start of the push to ``contact_margin_s`` after contact, and the
   predicted closing speed at contact is below ``max_closing_speed_mps`` ("the maximum safe upward platform velocity
   at touchdown", the thesis's future work).
+  With ``vehicle_response_model`` (default) the push is simulated as the controller and the autopilot fly it: from the
+  vehicle's measured height and vertical velocity, the command = the deck's heave rate ``push_heave_lead_s`` ahead +
+  the push rate (:func:`touchdown_rate_mps`), followed ``vehicle_delay_s`` late through a first-order lag
+  ``vehicle_lag_s`` limited to ``vehicle_max_accel_mps2`` (ArduCopter-like). The vehicle follows the deck during the
+  push, so the deck-rise limit applies around the predicted contact (+-``contact_margin_s``); the predicted closing
+  speed gets a margin growing with the time to contact (``forecast_error_growth_1ps`` x horizon x the deck's
+  heave-rate sigma: the forecast's error grows with its horizon), and the contact must come within
+  ``max_contact_in_s`` and inside the forecast (a calm deck is taken as still after the forecast's end).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Protocol
 
 from deckland.shared.messages import DeckState
 
 from .params import FsmParams
+
+
+def deck_heave_sigma_m(deck: DeckState | None) -> float | None:
+    """How much the deck heaves: the larger of the estimator's running heave sigma and the standard deviation of its
+    forecast (which follows a change of sea at once). None without a deck."""
+    if deck is None:
+        return None
+    fc = deck.forecast_down_m
+    sd = 0.0
+    if len(fc) >= 2:
+        m = sum(fc) / len(fc)
+        sd = math.sqrt(sum((x - m) ** 2 for x in fc) / len(fc))
+    return max(deck.heave_sigma_m, sd)
+
+
+def touchdown_rate_mps(params: FsmParams, deck: DeckState | None) -> float:
+    """The TOUCHDOWN push's descent rate relative to the deck for the deck's heave (:func:`deck_heave_sigma_m`):
+    gentle on a calm deck (``touchdown_descent_calm_mps``, never above ``touchdown_descent_mps``), fast on a rough
+    one (``touchdown_descent_mps``: a short push that the forecast can time), linear in between; no deck: the rough
+    rate."""
+    rough = params.touchdown_descent_mps
+    calm = min(params.touchdown_descent_calm_mps, rough)
+    sigma = deck_heave_sigma_m(deck)
+    lo, hi = params.calm_heave_sigma_m, params.rough_heave_sigma_m
+    if sigma is None or sigma >= hi:
+        return rough
+    if sigma <= lo:
+        return calm
+    return calm + (rough - calm) * (sigma - lo) / (hi - lo)
 
 
 class PermissionPolicy(Protocol):
@@ -95,6 +133,7 @@ class PredictivePermission:
     def __init__(self, params: FsmParams) -> None:
         self.p = params
         self.detail = ""
+        self._deck: DeckState | None = None
         #: last evaluation: predicted contact time after now (s), closing speed (m/s), max deck rise (m/s)
         self.contact_in_s: float | None = None
         self.closing_mps: float | None = None
@@ -107,7 +146,11 @@ class PredictivePermission:
         self.detail = ""
         self.contact_in_s = self.closing_mps = self.max_rise_mps = None
 
-    def step(self, deck: DeckState | None, now: float) -> bool:
+    def step(self, deck: DeckState | None, now: float, height_m: float | None = None,
+             vehicle_vd_mps: float | None = None) -> bool:
+        """``height_m``/``vehicle_vd_mps``: the vehicle's measured height above the deck and down velocity (NED),
+        used by the vehicle response model (``vehicle_response_model``); None: the hold height and the deck's
+        velocity times ``deck_tracking_fraction``."""
         self.contact_in_s = self.closing_mps = self.max_rise_mps = None
         if deck is None or not deck.valid:
             self.detail = "no valid deck estimate"
@@ -127,6 +170,10 @@ class PredictivePermission:
         if t >= horizon_s:
             self.detail = "forecast too short"
             return False
+        rate = touchdown_rate_mps(self.p, deck)
+        self._deck = deck
+        if self.p.vehicle_response_model:
+            return self._step_response(fc, dt, max(0.0, age_s), t, height_m, vehicle_vd_mps, rate)
         # The forecast is linear between samples: the deck's down velocity is constant on each segment, so is the
         # vehicle's, and the gap (height above the deck) is linear: contact is solved exactly per segment.
         gap = self.p.small_cylinder_bottom_m
@@ -137,7 +184,7 @@ class PredictivePermission:
         while k < n_seg:
             vd = (fc[k + 1] - fc[k]) / dt
             max_rise = max(max_rise, -vd)
-            veh_vd = min(self.p.touchdown_descent_mps + self.p.deck_tracking_fraction * vd,
+            veh_vd = min(rate + self.p.deck_tracking_fraction * vd,
                          self.p.vehicle_max_descent_mps)
             seg_end = (k + 1) * dt
             closing = veh_vd - vd  # rate at which the gap shrinks
@@ -165,6 +212,84 @@ class PredictivePermission:
             self.detail = f"predicted closing speed {closing:.2f} m/s > {self.p.max_closing_speed_mps:.2f}"
             return False
         self.detail = f"contact in {self.contact_in_s:.1f} s at {closing:.2f} m/s, deck rise <= {max_rise:.2f} m/s"
+        return True
+
+    def _step_response(self, fc: list[float], dt: float, t0: float, t_push: float, height_m: float | None,
+                       vehicle_vd_mps: float | None, rate_mps: float) -> bool:
+        """The push simulated with the vehicle's vertical response: the controller commands the deck's heave rate
+        ``push_heave_lead_s`` ahead plus ``touchdown_descent_mps`` (from ``t_push``; before it, the heave rate only),
+        the vehicle follows ``vehicle_delay_s`` late through a first-order lag ``vehicle_lag_s`` limited to
+        ``vehicle_max_accel_mps2``. Times are seconds after the forecast's ``sample_time_s``; ``t0`` = now."""
+        p = self.p
+        n_seg = len(fc) - 1
+        horizon_s = n_seg * dt
+        slopes = [(fc[k + 1] - fc[k]) / dt for k in range(n_seg)]
+
+        # a calm deck (heave sigma within calm_heave_sigma_m) is taken as still after the forecast's end, so that a
+        # gentle push longer than the forecast can be permitted; a heaving one must touch down inside the forecast
+        sigma = deck_heave_sigma_m(self._deck)
+        calm = sigma is not None and sigma <= p.calm_heave_sigma_m
+
+        def deck_vd(t: float) -> float:
+            k = max(int(t / dt), 0)
+            if k >= n_seg:
+                return 0.0 if calm else slopes[-1]
+            return slopes[k]
+
+        # the deck's heave-rate sigma: the forecast's rms rate, or the heave sigma times the forecast's angular
+        # frequency (rms acceleration / rms rate), whichever is larger (a forecast from a quiet moment is small)
+        rms_rate = math.sqrt(sum(v * v for v in slopes) / n_seg)
+        rms_acc = math.sqrt(sum(((slopes[k + 1] - slopes[k]) / dt) ** 2 for k in range(n_seg - 1)) / max(n_seg - 1, 1))
+        sigma = deck_heave_sigma_m(self._deck) or 0.0
+        if rms_rate > 1e-6:
+            rms_rate = max(rms_rate, sigma * rms_acc / rms_rate)
+        gap = p.small_cylinder_bottom_m if height_m is None else height_m
+        v = deck_vd(t0) * p.deck_tracking_fraction if vehicle_vd_mps is None else vehicle_vd_mps
+        h = 0.05  # integration step, s
+        t = t0
+        max_rise = 0.0
+        contact_t: float | None = None
+        closing = 0.0
+        t_end = t0 + p.max_contact_in_s if calm else min(horizon_s, t0 + p.max_contact_in_s)
+        while t < t_end:
+            vd = deck_vd(t)
+            tc = t - p.vehicle_delay_s  # the command the vehicle is answering now
+            cmd = deck_vd(tc + p.push_heave_lead_s) + (rate_mps if tc >= t_push else 0.0)
+            cmd = min(cmd, p.vehicle_max_descent_mps)
+            acc = (cmd - v) / p.vehicle_lag_s if p.vehicle_lag_s > 0.0 else (cmd - v) / h
+            acc = min(max(acc, -p.vehicle_max_accel_mps2), p.vehicle_max_accel_mps2)
+            v_next = v + acc * h
+            closing = 0.5 * (v + v_next) - vd
+            if gap <= closing * h:
+                contact_t = t + (gap / closing if closing > 0 else 0.0)
+                closing = v + acc * (contact_t - t) - vd
+                break
+            gap -= closing * h
+            v = v_next
+            t += h
+        if contact_t is None:
+            self.max_rise_mps = max_rise
+            self.detail = f"no contact predicted within {t_end - t0:.1f} s"
+            return False
+        # the vehicle follows the deck's heave during the push (the model says how well): what must stay below
+        # max_deck_rise_mps is the deck's rise around the contact (timing error), not during the whole push
+        t = max(t_push, contact_t - p.contact_margin_s)
+        while t < min(horizon_s, contact_t + p.contact_margin_s):
+            max_rise = max(max_rise, -deck_vd(t))
+            t += h
+        self.contact_in_s = contact_t - t0
+        margin = p.forecast_error_growth_1ps * self.contact_in_s * rms_rate
+        self.closing_mps = closing
+        self.max_rise_mps = max_rise
+        if max_rise > p.max_deck_rise_mps:
+            self.detail = f"deck predicted to rise at {max_rise:.2f} m/s > {p.max_deck_rise_mps:.2f}"
+            return False
+        if closing + margin > p.max_closing_speed_mps:
+            self.detail = (f"predicted closing speed {closing:.2f} (+{margin:.2f} forecast margin) m/s > "
+                           f"{p.max_closing_speed_mps:.2f}")
+            return False
+        self.detail = (f"contact in {self.contact_in_s:.1f} s at {closing:.2f} (+{margin:.2f}) m/s, deck rise <= "
+                       f"{max_rise:.2f} m/s")
         return True
 
 
