@@ -45,6 +45,16 @@ def browser() -> Iterator[sync_api.Browser]:
             b.close()
 
 
+@pytest.fixture(autouse=True)
+def _close_pages(request) -> Iterator[None]:
+    """Close each test's pages: an open page keeps rendering the 3D scene (software WebGL), and pages left open by
+    earlier tests slowed the later ones past their timeouts on a 2-core machine."""
+    yield
+    if "browser" in request.fixturenames:
+        for ctx in list(request.getfixturevalue("browser").contexts):
+            ctx.close()
+
+
 def start_groundstation(procs, router: str, port: int, *extra: str):
     proc = procs.deckland("groundstation", "--connect", router, "--port", str(port), "--vehicle", VEHICLE, *extra)
 
