@@ -482,10 +482,15 @@ def main(argv: list[str] | None = None) -> int:
                 report = mission._report("crashed" if "sim" in str(exc) else "timeout", str(exc))
         else:
             log.info("SIL running; Ctrl-C stops every service")
+            reported: set[str] = set()
             while not launcher._stop.wait(0.5):
+                # a service that exits is reported (the ground station shows it dead); the rest keeps running,
+                # so a service can be restarted by hand (`deckland run NAME ...`) while the SIL flies
                 for c in launcher.dead_children():
-                    log.error("%s exited with code %s", c.name, c.proc.returncode if c.proc else "?")
-                    launcher._stop.set()
+                    if c.name not in reported:
+                        reported.add(c.name)
+                        log.error("%s exited with code %s; the other services keep running (Ctrl-C stops all)",
+                                  c.name, c.proc.returncode if c.proc else "?")
     finally:
         if mission is not None:
             mission.close()
