@@ -251,13 +251,24 @@ class PredictivePermission:
         contact_t: float | None = None
         closing = 0.0
         t_end = t0 + p.max_contact_in_s if calm else min(horizon_s, t0 + p.max_contact_in_s)
+        # the loop runs ~100 times per FSM tick: parameters in locals, deck_vd inlined (the very same arithmetic)
+        delay, lead, vmax = p.vehicle_delay_s, p.push_heave_lead_s, p.vehicle_max_descent_mps
+        lag = p.vehicle_lag_s if p.vehicle_lag_s > 0.0 else h
+        amax = p.vehicle_max_accel_mps2
+        beyond = 0.0 if calm else slopes[-1]  # deck_vd after the forecast's end
         while t < t_end:
-            vd = deck_vd(t)
-            tc = t - p.vehicle_delay_s  # the command the vehicle is answering now
-            cmd = deck_vd(tc + p.push_heave_lead_s) + (rate_mps if tc >= t_push else 0.0)
-            cmd = min(cmd, p.vehicle_max_descent_mps)
-            acc = (cmd - v) / p.vehicle_lag_s if p.vehicle_lag_s > 0.0 else (cmd - v) / h
-            acc = min(max(acc, -p.vehicle_max_accel_mps2), p.vehicle_max_accel_mps2)
+            k = int(t / dt)
+            vd = beyond if k >= n_seg else slopes[k if k > 0 else 0]
+            tc = t - delay  # the command the vehicle is answering now
+            k = int((tc + lead) / dt)
+            cmd = (beyond if k >= n_seg else slopes[k if k > 0 else 0]) + (rate_mps if tc >= t_push else 0.0)
+            if vmax < cmd:
+                cmd = vmax
+            acc = (cmd - v) / lag
+            if acc < -amax:
+                acc = -amax
+            elif acc > amax:
+                acc = amax
             v_next = v + acc * h
             closing = 0.5 * (v + v_next) - vd
             if gap <= closing * h:
