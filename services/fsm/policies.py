@@ -45,7 +45,7 @@ def deck_heave_sigma_m(deck: DeckState | None) -> float | None:
     sd = 0.0
     if len(fc) >= 2:
         m = sum(fc) / len(fc)
-        sd = math.sqrt(sum((x - m) ** 2 for x in fc) / len(fc))
+        sd = math.sqrt(sum([(x - m) ** 2 for x in fc]) / len(fc))
     return max(deck.heave_sigma_m, sd)
 
 
@@ -238,9 +238,10 @@ class PredictivePermission:
 
         # the deck's heave-rate sigma: the forecast's rms rate, or the heave sigma times the forecast's angular
         # frequency (rms acceleration / rms rate), whichever is larger (a forecast from a quiet moment is small)
-        rms_rate = math.sqrt(sum(v * v for v in slopes) / n_seg)
-        rms_acc = math.sqrt(sum(((slopes[k + 1] - slopes[k]) / dt) ** 2 for k in range(n_seg - 1)) / max(n_seg - 1, 1))
-        sigma = deck_heave_sigma_m(self._deck) or 0.0
+        rms_rate = math.sqrt(sum([v * v for v in slopes]) / n_seg)
+        rms_acc = math.sqrt(sum([((slopes[k + 1] - slopes[k]) / dt) ** 2 for k in range(n_seg - 1)])
+                            / max(n_seg - 1, 1))
+        sigma = sigma or 0.0  # deck_heave_sigma_m(self._deck) above
         if rms_rate > 1e-6:
             rms_rate = max(rms_rate, sigma * rms_acc / rms_rate)
         gap = p.small_cylinder_bottom_m if height_m is None else height_m
