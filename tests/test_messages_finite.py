@@ -7,7 +7,6 @@ import math
 
 import msgspec
 import pytest
-
 from deckland.services.estimator.core import PlatformEstimator
 from deckland.services.estimator.params import EstimatorParams
 from deckland.shared.messages import AutopilotOdometry, DeckState
