@@ -189,7 +189,7 @@ def test_make_policy_selects_by_param():
 
 
 def test_response_model_on_a_still_deck_includes_the_vehicles_lag_and_the_gentle_calm_push():
-    p = FsmParams()
+    p = FsmParams(vehicle_response_model=True)
     pol = PredictivePermission(p)
     assert pol.step(deck_at(T0, lambda t: 0.0), T0, height_m=2.0, vehicle_vd_mps=0.0)
     rate = p.touchdown_descent_calm_mps  # a calm deck: the gentle push, longer than the 6 s forecast
@@ -247,7 +247,7 @@ def test_response_model_permits_only_pushes_a_lagging_vehicle_flies_softly():
         def down(t: float, amp: float = amp, w: float = w) -> float:
             return -amp * math.sin(w * (t - T0))
 
-        new = FsmParams(forecast_error_growth_1ps=0.0)
+        new = FsmParams(forecast_error_growth_1ps=0.0, vehicle_response_model=True)
         old = FsmParams(vehicle_response_model=False)
         n_old = n_new = 0
         for k in range(int(2 * period / 0.1)):  # two periods
@@ -271,8 +271,8 @@ def test_forecast_margin_grows_with_the_horizon():
     def down(t: float) -> float:
         return -amp * math.sin(w * (t - T0))
 
-    strict = FsmParams(forecast_error_growth_1ps=1.0)
-    lax = FsmParams(forecast_error_growth_1ps=0.0)
+    strict = FsmParams(forecast_error_growth_1ps=1.0, vehicle_response_model=True)
+    lax = FsmParams(forecast_error_growth_1ps=0.0, vehicle_response_model=True)
     n_strict = n_lax = 0
     for k in range(160):
         t = T0 + 0.1 * k
@@ -284,3 +284,14 @@ def test_forecast_margin_grows_with_the_horizon():
         if not ok and "margin" in pol.detail:
             assert pol.closing_mps is not None and pol.closing_mps <= strict.max_closing_speed_mps + 1.0
     assert n_lax > 0 and n_strict < n_lax
+
+
+def test_kinematic_model_permits_a_gentle_push_longer_than_the_forecast_on_a_calm_deck_only():
+    p = FsmParams(vehicle_response_model=False)  # calm push 0.3 m/s from 2 m: ~6.9 s, the forecast spans 5.75 s
+    pol = PredictivePermission(p)
+    assert pol.step(deck_at(T0, lambda t: 0.0), T0)
+    assert pol.closing_mps == pytest.approx(p.touchdown_descent_calm_mps)
+    assert pol.contact_in_s == pytest.approx(p.decision_latency_s + 2.0 / p.touchdown_descent_calm_mps, abs=0.05)
+    # a heaving deck is not extrapolated: the fast push must touch down inside the forecast
+    slow = FsmParams(vehicle_response_model=False, touchdown_descent_mps=0.2, touchdown_descent_calm_mps=0.2)
+    assert not PredictivePermission(slow).step(deck_at(T0, heave_down), T0)

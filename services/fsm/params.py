@@ -111,7 +111,9 @@ class FsmParams(Params, kw_only=True):
     vehicle_max_descent_mps: Float("m/s", 0.5, 5.0, "predictive: vehicle descent speed limit (Table 2.1: 2.5)") = 2.5
     vehicle_response_model: Bool("predictive: simulate the vehicle's vertical response during the push (velocity "
                                  "loop lag + delay + acceleration limit, from its measured height and vertical "
-                                 "velocity); off: it follows deck_tracking_fraction of the deck at once") = True
+                                 "velocity); off: it follows deck_tracking_fraction of the deck at once (in the envelope sweeps the "
+                                 "response model landed more at sea state 5 but less at 6 and closed faster at 4: "
+                                 "off until the forecast is better)") = False
     vehicle_lag_s: Float("s", 0.0, 3.0, "predictive: time constant of the autopilot's vertical velocity loop") = 0.35
     vehicle_delay_s: Float("s", 0.0, 3.0, "predictive: transport delay of a velocity command") = 0.36
     vehicle_max_accel_mps2: Float("m/s^2", 0.1, 20.0, "predictive: vertical acceleration limit of the vehicle") = 1.0

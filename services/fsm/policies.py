@@ -195,6 +195,14 @@ class PredictivePermission:
             t = seg_end
             k += 1
         if contact_t is None:
+            sigma = deck_heave_sigma_m(deck)
+            if sigma is not None and sigma <= self.p.calm_heave_sigma_m and rate > 0.0:
+                # a calm deck is taken as still after the forecast's end: a gentle push may outlast the forecast
+                # (up to max_contact_in_s)
+                if t + gap / rate - max(0.0, age_s) <= self.p.max_contact_in_s:
+                    closing = rate
+                    contact_t = t + gap / closing
+        if contact_t is None:
             self.max_rise_mps = max_rise
             self.detail = f"no contact predicted within the {horizon_s:.1f} s forecast"
             return False
