@@ -31,7 +31,6 @@ from __future__ import annotations
 import collections
 import logging
 import math
-import selectors
 import socket
 import time
 from collections.abc import Callable
@@ -39,6 +38,8 @@ from typing import Any, Protocol
 
 from deckland.shared.geodesy import NedFrame
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from .tcpserver import SelectorTcpServer, TcpClient
 
 MAV = mavlink2
 SYSID, COMPID = 1, 1
@@ -104,11 +105,9 @@ class Autopilot(Protocol):
     def pop_statustexts(self) -> list[tuple[int, str]]: ...
 
 
-class _Client:
+class _Client(TcpClient):
     def __init__(self, sock: socket.socket, addr: Any, rates_hz: dict[int, float]) -> None:
-        self.sock = sock
-        self.addr = addr
-        self.out = bytearray()
+        super().__init__(sock, addr)
         self.mav = MAV.MAVLink(self, srcSystem=SYSID, srcComponent=COMPID)
         self.mav.robust_parsing = True
         self.period_ms: dict[int, float | None] = {m: 1000.0 / r for m, r in rates_hz.items()}
@@ -116,134 +115,52 @@ class _Client:
         self.gcs: tuple[int, int] | None = None  # (sysid, compid) of the last HEARTBEAT seen
         self.last_gcs_heartbeat_s = 0.0
         self.rx_errors_seen = 0
-        self.closed = False
-        self.writing = False
 
     # pymavlink calls file.write(buf) from MAVLink.send()
     def write(self, data: bytes) -> None:
         self.out += data
 
 
-class MavlinkServer:
+class MavlinkServer(SelectorTcpServer):
     """See the module docstring. ``snapshot`` is the latest World snapshot (set by :meth:`update`)."""
+
+    name = "MAVLink"
+    recv_size = 65536
+    max_out_buffer = MAX_OUT_BUFFER
+    accepted_counter = "mavlink_clients_accepted"
+    closed_counter = "mavlink_clients_closed"
+    slow_counter = "mavlink_slow_client_dropped"
 
     def __init__(self, autopilot: Autopilot, host: str = "127.0.0.1", port: int = 5760,
                  counters: collections.Counter[str] | None = None, log: logging.Logger | None = None,
                  rates_hz: dict[int, float] | None = None) -> None:
+        super().__init__(host, port, counters if counters is not None else collections.Counter(),
+                         log or logging.getLogger("deckland.sim.mavlink"))
         self.autopilot = autopilot
-        self.host = host
-        self.requested_port = port
-        self.counters: collections.Counter[str] = counters if counters is not None else collections.Counter()
-        self.log = log or logging.getLogger("deckland.sim.mavlink")
         self.default_rates_hz = dict(DEFAULT_RATES_HZ if rates_hz is None else rates_hz)
         self.clients: list[_Client] = []
-        self._listen: socket.socket | None = None
-        self._sel: selectors.BaseSelector | None = None
         self._snap: Any = None
         self._bad_log_s = 0.0
 
-    # ------------------------------------------------------------------ sockets
-    @property
-    def port(self) -> int:
-        assert self._listen is not None, "open() first"
-        return self._listen.getsockname()[1]
+    # ------------------------------------------------------------------ sockets (see tcpserver.SelectorTcpServer)
+    def _make_client(self, conn: socket.socket, addr: Any) -> _Client:
+        return _Client(conn, addr, self.default_rates_hz)
 
-    def open(self, sel: selectors.BaseSelector) -> None:
-        s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind((self.host, self.requested_port))
-        except OSError as exc:
-            s.close()
-            raise ValueError(f"MAVLink server cannot listen on {self.host}:{self.requested_port}: {exc}") from exc
-        s.listen(8)
-        s.setblocking(False)
-        self._listen, self._sel = s, sel
-        sel.register(s, selectors.EVENT_READ, self._on_accept)
+    def _on_listening(self) -> None:
         self.log.info("MAVLink 2 (like ArduPilot SITL) on tcp:%s:%d", self.host, self.port)
 
-    def close(self) -> None:
-        for c in list(self.clients):
-            self._drop(c, "server closing")
-        if self._listen is not None and self._sel is not None:
-            self._sel.unregister(self._listen)
-            self._listen.close()
-            self._listen = None
-
-    def _on_accept(self, sock: socket.socket, mask: int) -> None:
-        try:
-            conn, addr = sock.accept()
-        except OSError:
-            return
-        conn.setblocking(False)
-        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        c = _Client(conn, addr, self.default_rates_hz)
-        self.clients.append(c)
-        assert self._sel is not None
-        self._sel.register(conn, selectors.EVENT_READ, lambda s, m, c=c: self._on_client(c, m))
-        self.counters["mavlink_clients_accepted"] += 1
-        self.log.info("MAVLink client %s:%d connected (%d connected)", addr[0], addr[1], len(self.clients))
+    def _on_accepted(self, c: _Client) -> None:
+        self.log.info("MAVLink client %s:%d connected (%d connected)", c.addr[0], c.addr[1], len(self.clients))
         # first messages at once, then on schedule
         if self._snap is not None:
             self._send_streams(c, self._snap.time_boot_ms, force=True)
         self._flush(c)
 
-    def _drop(self, c: _Client, why: str) -> None:
-        if c.closed:
-            return
-        c.closed = True
-        if self._sel is not None:
-            try:
-                self._sel.unregister(c.sock)
-            except (KeyError, ValueError):
-                pass
-        try:
-            c.sock.close()
-        except OSError:
-            pass
-        if c in self.clients:
-            self.clients.remove(c)
-        self.counters["mavlink_clients_closed"] += 1
+    def _on_closed(self, c: _Client, why: str) -> None:
         self.log.info("MAVLink client %s:%d closed: %s (%d connected)", c.addr[0], c.addr[1], why, len(self.clients))
 
-    def _on_client(self, c: _Client, mask: int) -> None:
-        if mask & selectors.EVENT_READ:
-            try:
-                data = c.sock.recv(65536)
-            except BlockingIOError:
-                data = None
-            except OSError as exc:
-                self._drop(c, str(exc))
-                return
-            if data == b"":
-                self._drop(c, "disconnected")
-                return
-            if data:
-                self._receive(c, data)
-        if mask & selectors.EVENT_WRITE and not c.closed:
-            self._flush(c)
-
-    def _flush(self, c: _Client) -> None:
-        if c.closed:
-            return
-        while c.out:
-            try:
-                n = c.sock.send(c.out)
-            except BlockingIOError:
-                break
-            except OSError as exc:
-                self._drop(c, str(exc))
-                return
-            del c.out[:n]
-        if len(c.out) > MAX_OUT_BUFFER:
-            self.counters["mavlink_slow_client_dropped"] += 1
-            self._drop(c, f"not reading ({len(c.out)} bytes pending)")
-            return
-        want_write = bool(c.out)
-        if want_write != c.writing and self._sel is not None:
-            ev = selectors.EVENT_READ | (selectors.EVENT_WRITE if want_write else 0)
-            self._sel.modify(c.sock, ev, lambda s, m, c=c: self._on_client(c, m))
-            c.writing = want_write
+    def _on_data(self, c: _Client, data: bytes) -> None:
+        self._receive(c, data)
 
     def _send(self, c: _Client, msg: Any) -> None:
         c.mav.send(msg)

@@ -24,7 +24,6 @@ import collections
 import logging
 import math
 import selectors
-import socket
 import threading
 import time
 from collections.abc import Callable
@@ -38,6 +37,7 @@ from deckland.shared.service import Service, ServiceContext
 from .gnss import GnssEpoch, GnssReceiver, config_from_params
 from .mavlink_server import MavlinkServer
 from .params import SimParams
+from .tcpserver import SelectorTcpServer, TcpClient
 
 ROVERS = ("vehicle", "platform")
 TRUTH_RATE_HZ = 20.0
@@ -123,112 +123,28 @@ def resolve_options(args: argparse.Namespace, config: dict[str, Any]) -> tuple[d
 # ---------------------------------------------------------------------------------------------- GNSS tcpsvr
 
 
-class _LineClient:
-    def __init__(self, sock: socket.socket, addr: Any) -> None:
-        self.sock, self.addr = sock, addr
-        self.out = bytearray()
-        self.writing = False
-        self.closed = False
-
-
-class LineServer:
+class LineServer(SelectorTcpServer):
     """A TCP server pushing every line to every connected client, like rtkrcv's tcpsvr output.
 
     Input from clients is read and discarded. A client that does not keep up loses lines (counted), as rtkrcv
-    drops output when a socket would block. Driven by the caller's selector (``data`` = callback)."""
+    drops output when a socket would block. Driven by the caller's selector (``data`` = callback); the socket
+    machinery is :class:`tcpserver.SelectorTcpServer`."""
 
     def __init__(self, name: str, host: str, port: int, counters: collections.Counter[str],
                  log: logging.Logger) -> None:
-        self.name, self.host, self.requested_port = name, host, port
-        self.counters, self.log = counters, log
-        self.clients: list[_LineClient] = []
-        self._listen: socket.socket | None = None
-        self._sel: selectors.BaseSelector | None = None
+        super().__init__(host, port, counters, log)
+        self.name = name
+        self.accepted_counter = f"{name}_clients_accepted"
+        self.clients: list[TcpClient] = []
 
-    @property
-    def port(self) -> int:
-        assert self._listen is not None
-        return self._listen.getsockname()[1]
-
-    def open(self, sel: selectors.BaseSelector) -> None:
-        s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind((self.host, self.requested_port))
-        except OSError as exc:
-            s.close()
-            raise ValueError(f"{self.name} server cannot listen on {self.host}:{self.requested_port}: {exc}") from exc
-        s.listen(8)
-        s.setblocking(False)
-        self._listen, self._sel = s, sel
-        sel.register(s, selectors.EVENT_READ, self._on_accept)
+    def _on_listening(self) -> None:
         self.log.info("%s: RTKLIB llh solutions on tcpsvr %s:%d", self.name, self.host, self.port)
 
-    def close(self) -> None:
-        for c in list(self.clients):
-            self._drop(c, "server closing")
-        if self._listen is not None and self._sel is not None:
-            self._sel.unregister(self._listen)
-            self._listen.close()
-            self._listen = None
+    def _on_accepted(self, c: TcpClient) -> None:
+        self.log.info("%s: client %s:%d connected", self.name, c.addr[0], c.addr[1])
 
-    def _on_accept(self, sock: socket.socket, mask: int) -> None:
-        try:
-            conn, addr = sock.accept()
-        except OSError:
-            return
-        conn.setblocking(False)
-        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        c = _LineClient(conn, addr)
-        self.clients.append(c)
-        assert self._sel is not None
-        self._sel.register(conn, selectors.EVENT_READ, lambda s, m, c=c: self._on_client(c, m))
-        self.counters[f"{self.name}_clients_accepted"] += 1
-        self.log.info("%s: client %s:%d connected", self.name, addr[0], addr[1])
-
-    def _drop(self, c: _LineClient, why: str) -> None:
-        if c.closed:
-            return
-        c.closed = True
-        if self._sel is not None:
-            try:
-                self._sel.unregister(c.sock)
-            except (KeyError, ValueError):
-                pass
-        c.sock.close()
-        self.clients.remove(c)
+    def _on_closed(self, c: TcpClient, why: str) -> None:
         self.log.info("%s: client %s:%d closed: %s", self.name, c.addr[0], c.addr[1], why)
-
-    def _on_client(self, c: _LineClient, mask: int) -> None:
-        if mask & selectors.EVENT_READ:
-            try:
-                data = c.sock.recv(4096)
-            except BlockingIOError:
-                data = None
-            except OSError as exc:
-                self._drop(c, str(exc))
-                return
-            if data == b"":
-                self._drop(c, "disconnected")
-                return
-        if mask & selectors.EVENT_WRITE and not c.closed:
-            self._flush(c)
-
-    def _flush(self, c: _LineClient) -> None:
-        while c.out:
-            try:
-                n = c.sock.send(c.out)
-            except BlockingIOError:
-                break
-            except OSError as exc:
-                self._drop(c, str(exc))
-                return
-            del c.out[:n]
-        want = bool(c.out)
-        if want != c.writing and self._sel is not None:
-            self._sel.modify(c.sock, selectors.EVENT_READ | (selectors.EVENT_WRITE if want else 0),
-                             lambda s, m, c=c: self._on_client(c, m))
-            c.writing = want
 
     def broadcast(self, data: bytes) -> None:
         self.counters[f"{self.name}_lines"] += 1
