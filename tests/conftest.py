@@ -14,8 +14,22 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-#: reference material beside the checkout (read-only); tests that need it skip with a reason when absent
-SHARED_REF = Path(os.environ.get("DECKLAND_SHARED_REF", REPO.parent / "shared"))
+
+
+def _find_shared_ref() -> Path:
+    """The read-only reference folder (`shared/` with `rtklib/` and `reference/`) beside the checkout, or beside one
+    of its parent folders; DECKLAND_SHARED_REF overrides. Tests that need it skip with a reason when absent."""
+    if os.environ.get("DECKLAND_SHARED_REF"):
+        return Path(os.environ["DECKLAND_SHARED_REF"])
+    for parent in REPO.parents:
+        cand = parent / "shared"
+        if (cand / "rtklib").is_dir() or (cand / "reference").is_dir():
+            return cand
+    return REPO.parent / "shared"
+
+
+#: reference material beside the checkout (read-only)
+SHARED_REF = _find_shared_ref()
 
 
 def free_port() -> int:
