@@ -118,3 +118,19 @@ def test_service_runtime_over_real_zenoh(zenoh_router, zsession):
         svc.stop()
         t.join(5)
     assert not t.is_alive()
+
+
+def test_timebase_leap_seconds_and_round_trip():
+    import calendar
+
+    from deckland.shared.timebase import gpst_to_unix, leap_seconds_utc, unix_to_gpst
+
+    assert leap_seconds_utc(calendar.timegm((2005, 4, 2, 0, 0, 0))) == 13.0  # the GEONET data's epoch
+    assert leap_seconds_utc(calendar.timegm((2018, 10, 9, 0, 0, 0))) == 18.0
+    assert leap_seconds_utc(calendar.timegm((1979, 1, 1, 0, 0, 0))) == 0.0
+    for u in (calendar.timegm((2005, 4, 2, 0, 0, 30)), calendar.timegm((2018, 10, 9, 12, 43, 55)) + 0.25,
+              1797000000.125):
+        week, tow = unix_to_gpst(u)
+        assert abs(gpst_to_unix(week, tow) - u) < 1e-6
+    # RTKLIB's 2018 example: week 2022, TOW 218635 GPST = 12:43:37 UTC
+    assert gpst_to_unix(2022, 218635.0) == calendar.timegm((2018, 10, 9, 12, 43, 37))

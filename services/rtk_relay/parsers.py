@@ -22,7 +22,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
-from deckland.shared.timebase import GPS_EPOCH_UNIX_S, SECONDS_PER_WEEK, gpst_to_unix
+from deckland.shared.timebase import GPS_EPOCH_UNIX_S, SECONDS_PER_WEEK, gpst_to_unix, leap_seconds_gpst
 
 SolutionFormat = Literal["llh", "xyz", "enu", "nmea"]
 TimeSystem = Literal["gpst", "utc", "jst"]
@@ -31,25 +31,6 @@ TIME_SYSTEMS: tuple[str, ...] = ("gpst", "utc", "jst")
 
 JST_OFFSET_S = 9 * 3600.0
 KNOT_MPS = 1852.0 / 3600.0
-
-#: (UTC instant from which it applies, UNIX s; GPST - UTC in s). GPST - UTC = 0 at 1980-01-06.
-LEAP_TABLE: tuple[tuple[float, float], ...] = tuple(
-    (float(calendar.timegm((y, m, 1, 0, 0, 0))), float(n))
-    for (y, m, n) in (
-        (1981, 7, 1), (1982, 7, 2), (1983, 7, 3), (1985, 7, 4), (1988, 1, 5), (1990, 1, 6), (1991, 1, 7),
-        (1992, 7, 8), (1993, 7, 9), (1994, 7, 10), (1996, 1, 11), (1997, 7, 12), (1999, 1, 13), (2006, 1, 14),
-        (2009, 1, 15), (2012, 7, 16), (2015, 7, 17), (2017, 1, 18),
-    )
-)
-
-
-def leap_seconds_gpst(gpst_calendar_s: float) -> float:
-    """GPST - UTC (s) at a GPST instant given as calendar seconds since 1970 in the GPST scale."""
-    for start_utc, n in reversed(LEAP_TABLE):
-        if gpst_calendar_s - n >= start_utc:
-            return n
-    return 0.0
-
 
 def scale_to_unix(calendar_s: float, time_system: str) -> float:
     """Calendar seconds since 1970-01-01 counted in ``time_system`` (gpst/utc/jst) -> UNIX seconds (UTC)."""
