@@ -42,7 +42,8 @@ def main() -> int:
     tmp = Path(tempfile.mkdtemp(prefix="deckland-bench-"))
     cmd = [sys.executable, "-m", "deckland", "sil", "--headless", "--free-ports", "--quiet", "--land-after",
            str(args.land_after), "--until-landed", "--timeout", str(args.timeout), "--seed", "1", "--wind",
-           str(args.wind), "--sea-state", str(args.sea_state), "--report", str(tmp / "report.json")]
+           str(args.wind), "--sea-state", str(args.sea_state), "--report", str(tmp / "report.json"),
+           "--record", "--log-dir", str(tmp / "logs")]
     t0 = time.monotonic()
     launcher = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     parent = psutil.Process(launcher.pid)
@@ -76,7 +77,27 @@ def main() -> int:
     for name, s in sorted(stats.items()):
         life = max(1e-3, s["last"] - s["start"])
         print(f"{name:28s} {s['cpu_s']:8.2f} {100 * s['cpu_s'] / life:6.1f}% {s['peak_rss'] / 2**20:12.1f}")
+    recorder_throughput(tmp / "logs", stats.get("recorder"))
     return 0
+
+
+def recorder_throughput(log_dir: Path, rec: dict[str, float] | None) -> None:
+    """Messages the recorder wrote during the landing, per second, and its CPU per message."""
+    try:
+        from deckland.services.recorder.reader import read_logs
+    except ImportError:
+        return
+    files = sorted(log_dir.glob("*.mcap"))
+    if not files:
+        print("recorder: no MCAP file written")
+        return
+    log = read_logs(files)
+    n = len(log.messages)
+    span = (log.messages[-1].log_time_s - log.messages[0].log_time_s) if n > 1 else 0.0
+    line = f"recorder: {n} messages over {span:.1f} s = {n / max(span, 1e-9):.0f} msg/s"
+    if rec:
+        line += f", {1e6 * rec['cpu_s'] / max(n, 1):.0f} us CPU per message (whole process)"
+    print(line)
 
 
 if __name__ == "__main__":
