@@ -101,8 +101,9 @@ def main(argv: list[str]) -> int:
     p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
     add_zenoh_arguments(p)
     args = p.parse_args(argv)
-    logging.basicConfig(level=getattr(logging, args.log_level.upper()),
-                        format="%(asctime)s %(levelname)-7s %(name)s: %(message)s", stream=sys.stderr)
+    from deckland.cli import setup_logging
+
+    setup_logging(args.log_level)
     if not (args.speed > 0):
         print("deckland replay: --speed must be > 0", file=sys.stderr)
         return 2

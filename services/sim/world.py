@@ -288,13 +288,7 @@ class World:
         if surface == "deck" and not self._clear_of_deck:
             # still taking off: back onto the deck where it is, no contact event
             self.takeoff_recontacts += 1
-            ch, sh = math.cos(h), math.sin(h)
-            rn, re = b.n - dn, b.e - de
-            self._rest_fwd = rn * ch + re * sh
-            self._rest_right = -rn * sh + re * ch
-            self._rest_dyaw = b.yaw - h
-            self.on_deck = True
-            self._place_on_deck()
+            self._rest_on_deck(dn, de, h)
             return
         rel_tilt = math.acos(max(-1.0, min(1.0, zn * nrm[0] + ze * nrm[1] + zd * nrm[2])))
         deck_tilt = math.acos(max(-1.0, min(1.0, nrm[2])))
@@ -309,17 +303,22 @@ class World:
         if self.contact is None:
             self.contact = ev
         if surface == "deck":
-            ch, sh = math.cos(h), math.sin(h)
-            rn, re = b.n - dn, b.e - de
-            self._rest_fwd = rn * ch + re * sh
-            self._rest_right = -rn * sh + re * ch
-            self._rest_dyaw = b.yaw - h
-            self.on_deck = True
-            self._place_on_deck()
+            self._rest_on_deck(dn, de, h)
         else:
             self.in_sea = True
             b.d_ = surf - gh
             b.vn = b.ve = b.vd = 0.0
+
+    def _rest_on_deck(self, deck_n: float, deck_e: float, heading: float) -> None:
+        """Put the vehicle down on the deck where it is (kept in ship axes, so it moves with the ship)."""
+        b = self.body
+        ch, sh = math.cos(heading), math.sin(heading)
+        rn, re = b.n - deck_n, b.e - deck_e
+        self._rest_fwd = rn * ch + re * sh
+        self._rest_right = -rn * sh + re * ch
+        self._rest_dyaw = b.yaw - heading
+        self.on_deck = True
+        self._place_on_deck()
 
     # ================================================================================================ outputs
     def deck_state(self) -> tuple[float, ...]:
