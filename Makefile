@@ -6,7 +6,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 SUDO   := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: setup system-deps sil sil-headless test lint typecheck bench clean
+.PHONY: setup speedups system-deps sil sil-headless test lint typecheck bench clean
 
 $(BIN)/deckland: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -14,13 +14,28 @@ $(BIN)/deckland: pyproject.toml
 	$(BIN)/pip install -q -e '.[dev]'
 	@touch $@
 
+# setup also compiles the lockstep's cores (deckland/speedups.py) the first time, when a C compiler is present; a
+# failed or skipped build leaves the pure Python (the truth; `deckland envelope` is then ~1.9x slower).
 setup: $(BIN)/deckland
+	@if [ ! -f deckland/_compiled/manifest.json ]; then \
+	  if command -v cc >/dev/null; then \
+	    echo "compiling the lockstep cores (mypyc, ~2 min; make speedups rebuilds them after edits)"; \
+	    $(BIN)/python -m deckland.speedups build >.speedups.log 2>&1 && tail -n 1 .speedups.log \
+	      || echo "compiled cores not built (see .speedups.log): deckland envelope runs pure Python"; \
+	  else echo "no C compiler: deckland envelope runs the pure Python cores"; fi; \
+	fi
 
-# Debian packages the tests use for real: RTKLIB (rtkrcv) and Chromium (the web UI tests).
+# (Re)compile the lockstep's cores with mypyc (`deckland envelope` uses them only when built from the current source).
+speedups: $(BIN)/deckland
+	$(BIN)/python -m deckland.speedups build
+
+# Debian packages the tests use for real: RTKLIB (rtkrcv), Chromium (the web UI tests), docker-compose (validates the
+# generated docker-compose.yml; no container engine runs on CI machines).
 system-deps:
 	@missing=""; \
 	command -v rtkrcv >/dev/null || missing="$$missing rtklib"; \
 	command -v chromium >/dev/null || missing="$$missing chromium"; \
+	command -v docker-compose >/dev/null || missing="$$missing docker-compose"; \
 	if [ -n "$$missing" ]; then \
 	  echo "installing Debian packages:$$missing"; \
 	  $(SUDO) apt-get update -qq && $(SUDO) DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; \
@@ -38,8 +53,21 @@ sil-headless: setup
 lint: setup
 	$(BIN)/ruff check .
 
+# mypy on the whole package (strict on the pure cores: pyproject.toml). mypy cannot follow the editable install's
+# package-dir mapping (deckland.shared -> shared/, ...), so it reads the package through .typecheck/, a tree of
+# symlinks laid out as installed and rebuilt from package-dir each time; errors name the repository's files.
 typecheck: setup
-	$(BIN)/mypy shared
+	@rm -rf .typecheck
+	@$(BIN)/python -c 'import os, tomllib; \
+	  dirs = tomllib.load(open("pyproject.toml", "rb"))["tool"]["setuptools"]["package-dir"]; \
+	  os.makedirs(".typecheck/deckland"); \
+	  [os.symlink(os.path.abspath(os.path.join(dirs["deckland"], f)), os.path.join(".typecheck", "deckland", f)) \
+	   for f in os.listdir(dirs["deckland"]) if f not in ("__pycache__", "_compiled")]; \
+	  [os.symlink(os.path.abspath(d), os.path.join(".typecheck", *pkg.split("."))) \
+	   for pkg, d in dirs.items() if pkg != "deckland"]'
+	@MYPYPATH=.typecheck $(BIN)/mypy -p deckland > .typecheck/mypy.out; rc=$$?; \
+	  sed -e 's#^\.typecheck/deckland/\(shared\|services\|groundstation\)/#\1/#' -e 's#^\.typecheck/##' .typecheck/mypy.out; \
+	  exit $$rc
 
 test: setup system-deps lint typecheck
 	$(BIN)/pytest -ra
@@ -49,4 +77,4 @@ bench: setup
 	$(BIN)/python bench/bench_services.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache .mypy_cache
+	rm -rf $(VENV) .pytest_cache .ruff_cache .mypy_cache .typecheck deckland/_compiled .speedups.log

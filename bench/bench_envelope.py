@@ -2,10 +2,11 @@
 landing, and where one landing's time goes (cProfile, by core).
 
     .venv/bin/python bench/bench_envelope.py [--workers 2] [--winds 0,8] [--sea-states 0,4] [--seeds 2]
-                                             [--profile default] [--physics-rate 100]
+                                             [--profile default] [--physics-rate 100] [--pure]
 
 Prints figures only (no assertions). The machine may be shared: read the CPU-based figure (simulated seconds per CPU
-second) next to the wall-clock one.
+second) next to the wall-clock one. The compiled cores (``make speedups``, :mod:`deckland.speedups`) are used when
+built from the current source, as ``deckland envelope`` uses them; ``--pure`` measures the pure Python.
 """
 
 from __future__ import annotations
@@ -18,17 +19,18 @@ import pstats
 import sys
 import time
 
+from deckland import speedups
 from deckland.envelope import _task, landing_seed, load_profile
 
 #: part -> (file, function) whose cumulative time is that part's
 PARTS = {
     "physics (World.step)": ("world.py", "step"),
-    "GNSS model + rtk-relay parser": ("lockstep.py", "_gnss"),
-    "estimator": ("lockstep.py", "_tick_estimator"),
-    "fsm": ("lockstep.py", "_tick_fsm"),
-    "controller": ("lockstep.py", "_tick_controller"),
-    "gateway": ("lockstep.py", "_tick_gateway"),
-    "odometry": ("lockstep.py", "_odometry"),
+    "GNSS model + rtk-relay parser": ("lockstep_core.py", "_gnss"),
+    "estimator": ("lockstep_core.py", "_tick_estimator"),
+    "fsm": ("lockstep_core.py", "_tick_fsm"),
+    "controller": ("lockstep_core.py", "_tick_controller"),
+    "gateway": ("lockstep_core.py", "_tick_gateway"),
+    "odometry": ("lockstep_core.py", "_odometry"),
 }
 
 
@@ -48,6 +50,8 @@ def breakdown(profile: dict, wind: float, sea: int, seed: int) -> None:
         for part, (file, f) in PARTS.items():
             if func == f and fname.endswith(file):
                 found[part] = found.get(part, 0.0) + ct
+    if speedups.active():
+        print("\n(compiled cores: cProfile sees only the pure modules' functions; --pure for the whole breakdown)")
     print(f"\none landing under cProfile (wind {wind:g}, sea {sea}, seed {seed}: {res.outcome}, "
           f"{res.sim_seconds:.0f} simulated s, {total:.2f} s profiled):")
     for part, ct in sorted(found.items(), key=lambda kv: -kv[1]):
@@ -65,7 +69,12 @@ def main() -> int:
     ap.add_argument("--profile", default="default")
     ap.add_argument("--physics-rate", type=float, default=None, help="override [lockstep] physics_rate_hz")
     ap.add_argument("--no-breakdown", action="store_true")
+    ap.add_argument("--pure", action="store_true", help="the pure Python cores even when compiled ones are built")
     a = ap.parse_args()
+    if not a.pure:
+        speedups.enable()
+    else:
+        speedups.pure()  # the workers (_task) stay pure too
     prof = load_profile(a.profile)
     if a.physics_rate is not None:
         prof["lockstep"] = {**prof.get("lockstep", {}), "physics_rate_hz": a.physics_rate}
@@ -83,8 +92,9 @@ def main() -> int:
     for r in results:
         outcomes[r["outcome"]] = outcomes.get(r["outcome"], 0) + 1
     rate = prof.get("lockstep", {}).get("physics_rate_hz", "default")
-    print(f"profile {a.profile} (physics {rate} Hz): {len(tasks)} landings on {a.workers} worker processes "
-          f"({os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f})")
+    cores = "compiled" if speedups.active() else "pure Python"
+    print(f"profile {a.profile} (physics {rate} Hz, {cores} cores): {len(tasks)} landings on {a.workers} worker "
+          f"processes ({os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f})")
     print(f"  {sim:.0f} simulated s in {wall:.1f} s wall: {sim / wall:.0f} simulated s per wall s "
           f"({sim / wall / a.workers:.0f} per worker)")
     print(f"  {cpu:.1f} s CPU in the workers: {sim / max(cpu, 1e-9):.0f} simulated s per CPU s; "

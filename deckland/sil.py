@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import os
 import signal
 import socket
@@ -24,12 +25,25 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-from deckland.shared import keys
+from deckland.shared import graph, keys
 from deckland.shared.codec import DecodeError, decode, encode
-from deckland.shared.messages import CommandResult, ContactEvent, FsmState, Health, OperatorCommand, SimTruth
+from deckland.shared.messages import (
+    CommandResult,
+    ContactEvent,
+    FsmState,
+    Health,
+    Message,
+    OperatorCommand,
+    OperatorCommandName,
+    ParamUpdate,
+    SimTruth,
+)
 from deckland.shared.zenoh_config import ZenohSettings, open_session
 
 log = logging.getLogger("deckland.sil")
+
+#: GUID_TIMEOUT deckland's vehicles are set to (ArduPilot's default 3 s flies a stale setpoint too long near a deck)
+VEHICLE_GUID_TIMEOUT_S = 1.0
 
 OUTCOMES = ("landed", "hard_landing", "missed_deck", "crashed", "timeout", "aborted")
 
@@ -63,12 +77,86 @@ class Ports:
         return cls(_free_port(), _free_port(), _free_port(), _free_port(), _free_port())
 
 
+#: the gateway's MAVLink system id (its --source-system default): ArduPilot's SYSID_MYGCS, so FS_GCS watches it
+GATEWAY_SYSID = 1
+SITL_ENV = "DECKLAND_ARDUPILOT_SITL"
+#: ArduCopter SITL's boot on the deck (JSON physics, sea state 4, ``--autopilot ardupilot`` runs): arming refused
+#: "Gyros inconsistent" until ~23 s, "Need Position Estimate" until EKF3 uses GPS, armed at 44.5-47.7 s
+SITL_PREARM_OK_S, SITL_EKF_POSITION_OK_S = 24.0, 44.0
+#: ArduPilot's SITL ports for instance -I N (libraries/AP_HAL_SITL/SITL_cmdline.cpp): MAVLink TCP base 5760
+#: (SERIAL0; SERIAL1/2 on +2/+3), JSON servo frames out to UDP 9002 and its own UDP 9003, RC in UDP 5501
+SITL_TCP_BASE, SITL_JSON_OUT, SITL_JSON_IN, SITL_RCIN = 5760, 9002, 9003, 5501
+
+
+def sitl_ports(instance: int) -> dict[str, int]:
+    return {"mavlink": SITL_TCP_BASE + 10 * instance, "json": SITL_JSON_OUT + 10 * instance}
+
+
+def _udp_free(port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def free_sitl_instance(first: int = 1, last: int = 60) -> int:
+    """An ArduPilot SITL instance number whose TCP and UDP ports are all free (parallel runs, tests)."""
+    for i in range(first, last + 1):
+        b = 10 * i
+        if all(not _port_in_use(SITL_TCP_BASE + b + k) for k in (0, 2, 3)) and all(
+                _udp_free(p + b) for p in (SITL_JSON_OUT, SITL_JSON_IN, SITL_RCIN)):
+            return i
+    raise SystemExit(f"deckland sil: no free ArduPilot SITL instance in -I{first}..{last}")
+
+
+def ardupilot_defaults_beside(binary: Path) -> list[Path]:
+    """ArduPilot's own copter defaults (Tools/autotest/default_params/copter.parm, copter-hexa.parm) when the binary
+    sits in an ArduPilot tree (build/sitl/bin/arducopter), else none."""
+    for up in list(binary.resolve().parents)[:5]:
+        d = up / "Tools" / "autotest" / "default_params"
+        if (d / "copter.parm").is_file():
+            return [f for f in (d / "copter.parm", d / "copter-hexa.parm") if f.is_file()]
+    return []
+
+
+def deckland_sitl_params(hover_thrust: float) -> dict[str, float]:
+    """The parameters deckland sets on ArduCopter SITL flying the sim's vehicle (after ArduPilot's defaults)."""
+    return {
+        "FRAME_CLASS": 2,  # HEXA (json_backend.HEXA_X)
+        "FRAME_TYPE": 1,  # X
+        "GUID_TIMEOUT": 1,  # s: at most the gateway's max_guid_timeout_s (1 s)
+        "SYSID_MYGCS": GATEWAY_SYSID,  # the GCS failsafe watches the gateway's HEARTBEAT
+        "FS_GCS_ENABLE": 5,  # LAND (the gateway refuses RTL-type actions: home is where the ship was)
+        "FS_GCS_TIMEOUT": 5,  # s: five gateway heartbeat periods
+        "MOT_THST_HOVER": round(hover_thrust, 4),  # the sim's airframe (MOT_HOVER_LEARN refines it)
+        "MOT_BAT_VOLT_MAX": 0,  # no battery compensation: the sim's rotors do not sag with the voltage
+        "SIM_RATE_HZ": 400,  # JSON frames per second = the copter loop rate (the Python physics keeps up)
+        "LOG_DISARMED": 0,
+    }
+
+
+def write_sitl_params(path: Path, values: dict[str, float]) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("# written by deckland sil --autopilot ardupilot\n"
+                    + "".join(f"{k} {v:g}\n" for k, v in values.items()))
+    return path
+
+
 @dataclass
 class Child:
     name: str
     args: list[str]
+    node: str = ""
+    alive: str = ""  # its liveliness name, service:scope
+    required: bool = True  # a scripted run waits for it to be alive
     proc: subprocess.Popen | None = None
     log_thread: threading.Thread | None = None
+    restarts: int = 0
+    exits: list[int] = field(default_factory=list)
+    restart_at: float | None = None  # monotonic time of the next restart attempt
+    cwd: str | None = None  # an external program's working directory (SITL writes eeprom.bin and logs there)
 
 
 def _sim_origin() -> str:
@@ -89,46 +177,171 @@ class Launcher:
         self._stop = threading.Event()
         self._out_lock = threading.Lock()
         self.log_dir: Path | None = Path(args.log_dir) if args.log_dir else None
+        self.ardupilot = getattr(args, "autopilot", "builtin") == "ardupilot"
+        self.sitl_instance = 0
+        self.sitl_dir: Path | None = None  # SITL's working dir: its eeprom, logs and deckland's parameter file
+        self._tmp: Any = None
+        if self.ardupilot:
+            self.sitl_instance = free_sitl_instance() if args.free_ports else args.sitl_instance
+            if self.log_dir is not None:
+                self.sitl_dir = self.log_dir / "ardupilot-sitl"
+            else:
+                import tempfile
+
+                self._tmp = tempfile.TemporaryDirectory(prefix="deckland-sitl-")
+                self.sitl_dir = Path(self._tmp.name)
 
     # ------------------------------------------------------------------ processes
-    def plan(self) -> list[Child]:
+    def target(self) -> graph.Target:
+        """The SIL on this machine: every process on loopback, the sim standing in for the world."""
         a, p, v = self.args, self.ports, self.vehicle
         router_ep = f"tcp/127.0.0.1:{p.router}"
-        common = ["--connect", router_ep, "--vehicle", v, "--log-level", a.log_level]
-        if a.config:
-            common += ["--config", a.config]
+        autopilot = f"tcp:127.0.0.1:{p.mavlink}"
+        sitl: dict[str, str] = {}
+        if self.ardupilot:
+            sp = sitl_ports(self.sitl_instance)
+            autopilot = f"tcp:127.0.0.1:{sp['mavlink']}"  # SITL's SERIAL0
+            sitl = {"ardupilot_sitl": a.ardupilot_sitl or "", "sitl_instance": str(self.sitl_instance),
+                    "json_port": str(sp["json"]), "sitl_home": self.sitl_home(),
+                    "sitl_defaults": ",".join(str(f) for f in self.sitl_defaults())}
+        return graph.Target("sil", {**sitl,
+            "vehicle": v, "router_listen": router_ep, "router_connect": router_ep, "sim_bind": "127.0.0.1",
+            "mavlink_port": str(p.mavlink), "gnss_vehicle_port": str(p.gnss_vehicle),
+            "gnss_platform_port": str(p.gnss_platform), "gnss_vehicle_source": f"tcpcli://127.0.0.1:{p.gnss_vehicle}",
+            "gnss_platform_source": f"tcpcli://127.0.0.1:{p.gnss_platform}", "origin": _sim_origin(),
+            "autopilot": autopilot, "ui_bind": "127.0.0.1", "ui_port": str(p.ui),
+            "log_level": a.log_level, "config": a.config or ""})
+
+    def boot_args(self) -> list[str]:
+        """``--sitl-boot`` with the built-in autopilot: it boots like ArduCopter SITL, arming refused ("Arm: Gyros
+        inconsistent", then "Arm: Need Position Estimate") until its EKF would have aligned, so both autopilots
+        take off at about the same simulated time and meet the same ship (its turns, its waves)."""
+        if self.ardupilot or not getattr(self.args, "sitl_boot", False):
+            return []
+        return ["--param", f"prearm_ok_after_s={SITL_PREARM_OK_S}", "--param",
+                f"ekf_position_ok_after_s={SITL_EKF_POSITION_OK_S}"]
+
+    def launch_route(self) -> str:
+        """The ship's route while the vehicle is on the deck. A scripted run launches from a ship on a steady
+        course at constant speed (what an EKF needs to align: ArduPilot's takes about 40 s on the deck), and the
+        route's turns start once the vehicle hovers (:meth:`Mission.run`); turns come every turn_period_s of
+        simulated time either way, so a run whose vehicle is up before the first one flies the same world."""
+        a = self.args
+        return "straight" if a.land_after is not None and a.route == "turning" else a.route
+
+    def include(self) -> list[str]:
+        return ((["ui"] if not self.args.headless else []) + (["record"] if self.args.record else [])
+                + (["ardupilot"] if self.ardupilot else []))
+
+    # ------------------------------------------------------------------ ArduPilot SITL
+    def _sim_world_at_start(self) -> Any:
+        """The sim's world at t = 0, built here from the sim's own command line (config, flags)."""
+        from deckland.cli import _prepare
+        from deckland.services.sim.service import resolve_options
+        from deckland.services.sim.world import World
+
+        sim = next(c for c in self._plan_children() if c.node == "sim")
+        i = sim.args.index("run")
+        _, ctx = _prepare("sim", sim.args[i + 2:], check_only=True)
+        opts, params = resolve_options(ctx.args, ctx.config)
+        return World(params, opts["seed"], external_autopilot=True)
+
+    def sitl_home(self) -> str:
+        """``--home LAT,LON,ALT,HDG`` of SITL: where the sim's vehicle starts (on the deck, nose along the ship;
+        ALT above mean sea level), so SITL's GPS and the sim's RTK streams agree."""
+        if not hasattr(self, "_sitl_home"):
+            snap = self._sim_world_at_start().snapshot()
+            self._sitl_home = (f"{snap.vehicle_lat_deg:.8f},{snap.vehicle_lon_deg:.8f},"
+                               f"{snap.vehicle_alt_amsl_m:.3f},{snap.heading_deg:.1f}")
+        return self._sitl_home
+
+    def sitl_param_file(self) -> Path:
+        assert self.sitl_dir is not None
+        return self.sitl_dir / "deckland.parm"
+
+    def sitl_defaults(self) -> list[Path]:
+        """ArduPilot's copter defaults (when found beside the binary), then deckland's file (later ones win)."""
+        binary = Path(self.args.ardupilot_sitl or ".")
+        return [*ardupilot_defaults_beside(binary), self.sitl_param_file()]
+
+    def write_sitl_params(self) -> Path:
+        from deckland.services.sim.params import SimParams
+
+        hover = self._sim_world_at_start().params.hover_thrust if self.ardupilot else SimParams().hover_thrust
+        return write_sitl_params(self.sitl_param_file(), deckland_sitl_params(hover))
+
+    def scenario_args(self, node: str) -> list[str]:
+        """What the launcher's own options add to a service's command line (the scenario, the deck, logs)."""
+        a = self.args
+        if node == "sim":
+            out = ["--seed", str(a.seed)]
+            for flag, val in (("--wind", a.wind), ("--wind-dir", a.wind_dir), ("--sea-state", a.sea_state),
+                              ("--ship-speed", a.ship_speed), ("--route", self.launch_route())):
+                if val is not None:
+                    out += [flag, str(val)]
+            return out + ["--param", f"gusts={'true' if a.gusts else 'false'}", "--param",
+                          f"turbulence={a.turbulence}", "--param", f"deck_radius_m={a.deck_radius}",
+                          # the emulated vehicle is configured as deckland's vehicles are (README: GUID_TIMEOUT 1 s)
+                          "--param", f"guided_timeout_s={VEHICLE_GUID_TIMEOUT_S}", *self.boot_args()]
+        if node == "fsm":
+            return ["--param", f"hover_height_m={a.hover_height}", "--param", f"deck_radius_m={a.deck_radius}"]
+        if node == "groundstation" and self.log_dir:
+            return ["--log-dir", str(self.log_dir)]  # the Logs tab lists the recorder's files
+        if node == "recorder" and self.log_dir:
+            return ["--output-dir", str(self.log_dir)]
+        return []
+
+    #: switches that choose a variant of the system rather than leave a part out: its processes are required
+    VARIANTS = ("ardupilot",)
+
+    def _plan_children(self, target: graph.Target | None = None) -> list[Child]:
         run = [sys.executable, "-m", "deckland", "run"]
-        origin = _sim_origin()
-        sim_flags = ["--mavlink-port", str(p.mavlink), "--gnss-vehicle-port", str(p.gnss_vehicle),
-                     "--gnss-platform-port", str(p.gnss_platform), "--seed", str(a.seed)]
-        for flag, val in (("--wind", a.wind), ("--wind-dir", a.wind_dir), ("--sea-state", a.sea_state),
-                          ("--ship-speed", a.ship_speed), ("--route", a.route)):
-            if val is not None:
-                sim_flags += [flag, str(val)]
-        sim_flags += ["--param", f"gusts={'true' if a.gusts else 'false'}", "--param", f"turbulence={a.turbulence}"]
-        plan = [
-            Child("router", [*run, "router", "--listen", router_ep, "--log-level", a.log_level]),
-            Child("sim", [*run, "sim", *common, *sim_flags]),
-            Child(f"rtk-relay:{v}", [*run, "rtk-relay", *common, "--rover", v, "--format", "llh",
-                                      "--source", f"tcpcli://127.0.0.1:{p.gnss_vehicle}", "--origin", origin]),
-            Child("rtk-relay:platform", [*run, "rtk-relay", *common, "--rover", "platform", "--format", "llh",
-                                         "--source", f"tcpcli://127.0.0.1:{p.gnss_platform}", "--origin", origin]),
-            Child("platform-estimator", [*run, "platform-estimator", *common]),
-            Child("controller", [*run, "controller", *common]),
-            Child("fsm", [*run, "fsm", *common]),
-            Child("mavlink-gateway", [*run, "mavlink-gateway", *common, "--autopilot", f"tcp:127.0.0.1:{p.mavlink}"]),
-        ]
-        if not a.headless:
-            gs = [*run, "groundstation", *common, "--port", str(p.ui)]
-            if self.log_dir:
-                gs += ["--log-dir", str(self.log_dir)]  # the Logs tab lists the recorder's files
-            plan.append(Child("groundstation", gs))
-        if a.record:
-            rec = [*run, "recorder", *common]
-            if self.log_dir:
-                rec += ["--output-dir", str(self.log_dir)]
-            plan.append(Child("recorder", rec))
-        return plan
+        target = target or graph.Target("sil", {**self._base_values(), "ardupilot_sitl": "", "sitl_instance": "0",
+                                                "json_port": "0", "sitl_home": "", "sitl_defaults": ""})
+        out = []
+        for inst, label, args in graph.command_plan(target, include=self.include()):
+            if inst.external:
+                out.append(Child(label, args, node=inst.node, required=False,
+                                 cwd=str(self.sitl_dir) if self.sitl_dir else None))
+            else:
+                out.append(Child(label, [*run, *args, *self.scenario_args(inst.node)], node=inst.node,
+                                 alive=graph.alive_name(inst, target.values),
+                                 required=inst.optional is None or inst.optional in self.VARIANTS))
+        return out
+
+    def _base_values(self) -> dict[str, str]:
+        a = self.ardupilot
+        self.ardupilot = False  # the values that do not need the sim's world
+        try:
+            return dict(self.target().values)
+        finally:
+            self.ardupilot = a
+
+    def plan(self) -> list[Child]:
+        """The processes to start, from the service graph (:data:`deckland.shared.graph.INSTANCES`)."""
+        return self._plan_children(self.target())
+
+    def check(self) -> list[str]:
+        """Every planned process validated in this process (options, config, parameter ranges) before any starts:
+        the problems, each with the service's own message."""
+        from deckland.cli import check_service
+
+        problems = []
+        if self.ardupilot:
+            exe = self.args.ardupilot_sitl
+            if not exe:
+                return [f"--autopilot ardupilot needs the ArduCopter SITL binary: --ardupilot-sitl PATH or "
+                        f"{SITL_ENV}=PATH (build it with ArduPilot's own instructions, see the README)"]
+            if not (Path(exe).is_file() and os.access(exe, os.X_OK)):
+                return [f"ardupilot-sitl: {exe} is not an executable file (--ardupilot-sitl / {SITL_ENV})"]
+        for c in self.plan():
+            if c.node not in graph.NODE_BY_NAME:
+                continue  # an external program (ArduPilot SITL): checked above
+            i = c.args.index("run")
+            msg = check_service(c.args[i + 1], c.args[i + 2:])
+            if msg:
+                problems.append(f"{c.name}: {msg}")
+        return problems
 
     def _pump(self, child: Child, stream: IO[bytes], sink: IO[str] | None) -> None:
         prefix = f"[{child.name}] "
@@ -152,18 +365,54 @@ class Launcher:
                                  "instance, pass other ports (--router-port, --mavlink-port, ...) or --free-ports")
         if self.log_dir:
             self.log_dir.mkdir(parents=True, exist_ok=True)
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        if self.ardupilot:
+            f = self.write_sitl_params()
+            log.info("ArduPilot SITL -I%d: MAVLink tcp:127.0.0.1:%d, JSON frames to udp %d, home %s, "
+                     "defaults %s", self.sitl_instance, *sitl_ports(self.sitl_instance).values(), self.sitl_home(),
+                     ",".join(str(p) for p in self.sitl_defaults()))
+            log.info("deckland's SITL parameters in %s", f)
         for child in self.plan():
-            sink = (self.log_dir / f"{child.name.replace(':', '-')}.log").open("w") if self.log_dir else None
-            child.proc = subprocess.Popen(child.args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
-                                          start_new_session=True)
-            assert child.proc.stdout is not None
-            child.log_thread = threading.Thread(target=self._pump, args=(child, child.proc.stdout, sink), daemon=True)
-            child.log_thread.start()
+            self._spawn(child)
             self.children.append(child)
-            log.info("started %s (pid %d)", child.name, child.proc.pid)
             if child.name == "router":
                 time.sleep(0.3)  # let the router bind before the others connect
+
+    def _spawn(self, child: Child) -> None:
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        mode = "a" if child.restarts else "w"
+        sink = (self.log_dir / f"{child.name.replace(':', '-')}.log").open(mode) if self.log_dir else None
+        child.proc = subprocess.Popen(child.args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
+                                      start_new_session=True, cwd=child.cwd)
+        assert child.proc.stdout is not None
+        child.log_thread = threading.Thread(target=self._pump, args=(child, child.proc.stdout, sink), daemon=True)
+        child.log_thread.start()
+        log.info("started %s (pid %d)", child.name, child.proc.pid)
+
+    #: restart delays after a service exits: systemd's Restart=always with a growing backoff
+    RESTART_BACKOFF_S = (0.5, 1.0, 2.0, 4.0, 8.0)
+    #: the world itself: restarting it would be a new world, so its exit ends a scripted run
+    NOT_RESTARTED = ("sim", "ardupilot-sitl")  # and ArduPilot SITL: a restart is a reboot on the deck
+
+    def supervise(self) -> list[Child]:
+        """Restart services that exited (after a backoff), as systemd does in the field; returns the children
+        that exited and are not restarted (the sim, or every child with --no-restart)."""
+        gone = []
+        now = time.monotonic()
+        for c in self.dead_children():
+            if not self.args.restart or c.node in self.NOT_RESTARTED or self._stop.is_set():
+                gone.append(c)
+                continue
+            if c.restart_at is None:
+                assert c.proc is not None
+                c.exits.append(c.proc.returncode)
+                delay = self.RESTART_BACKOFF_S[min(len(c.exits) - 1, len(self.RESTART_BACKOFF_S) - 1)]
+                c.restart_at = now + delay
+                log.error("%s exited with code %s; restarting in %.1f s", c.name, c.proc.returncode, delay)
+            elif now >= c.restart_at:
+                c.restarts += 1
+                c.restart_at = None
+                self._spawn(c)
+        return gone
 
     def dead_children(self) -> list[Child]:
         return [c for c in self.children if c.proc is not None and c.proc.poll() is not None]
@@ -191,9 +440,13 @@ class Launcher:
         for c in self.children:
             if c.log_thread:
                 c.log_thread.join(2)
+        if self._tmp is not None:
+            self._tmp.cleanup()
+            self._tmp = None
 
     def services(self) -> list[dict[str, Any]]:
-        return [{"name": c.name, "pid": c.proc.pid if c.proc else None} for c in self.children]
+        return [{"name": c.name, "pid": c.proc.pid if c.proc else None, "restarts": c.restarts,
+                 "exit_codes": list(c.exits)} for c in self.children]
 
 
 @dataclass
@@ -210,6 +463,8 @@ class Watch:
     max_error_after_land_m: float = 0.0
     land_sim_time_s: float | None = None
     sim_counters: dict[str, int] = field(default_factory=dict)  # the sim's Health counters (overruns, resyncs)
+    route_started_s: float | None = None  # sim time the ship left its steady launch course
+    takeoff_sim_time_s: float | None = None  # sim time the takeoff command was accepted
 
 
 def _subscribe(session: Any, vehicle: str, w: Watch) -> list[Any]:
@@ -224,7 +479,7 @@ def _subscribe(session: Any, vehicle: str, w: Watch) -> list[Any]:
             else:
                 w.alive.discard(name)
 
-    def typed(cls: type, fn: Any) -> Any:
+    def typed(cls: type[Message], fn: Any) -> Any:
         def handler(sample: Any) -> None:
             try:
                 msg = decode(sample.payload.to_bytes(), cls)
@@ -269,9 +524,6 @@ def _subscribe(session: Any, vehicle: str, w: Watch) -> list[Any]:
     ]
 
 
-REQUIRED = ("router:ground", "sim:sim", "platform-estimator:platform", "rtk-relay:platform")
-
-
 class Mission:
     """The scripted run: takeoff, hover, land command, wait for the end, report."""
 
@@ -293,7 +545,7 @@ class Mission:
                 pass
         self.session.close()
 
-    def command(self, name: str) -> str:
+    def command(self, name: OperatorCommandName) -> str:
         cid = f"sil-{name}-{uuid.uuid4().hex[:8]}"
         now = time.time()
         self._cmd_pub.put(encode(OperatorCommand(stamp_s=now, sample_time_s=now, id=cid, command=name,
@@ -304,9 +556,9 @@ class Mission:
     def _wait(self, pred: Any, timeout_s: float, what: str) -> bool:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline and not self.launcher._stop.is_set():
-            dead = [c.name for c in self.launcher.dead_children()]
-            if dead:
-                raise RuntimeError(f"service(s) exited: {', '.join(dead)}")
+            gone = [c.name for c in self.launcher.supervise()]
+            if gone:
+                raise RuntimeError(f"service(s) exited: {', '.join(gone)}")
             with self.watch.lock:
                 if pred(self.watch):
                     return True
@@ -315,7 +567,21 @@ class Mission:
             log.warning("timed out waiting for %s", what)
         return False
 
-    def _send_until_accepted(self, name: str, deadline: float) -> CommandResult | None:
+    def _start_route(self) -> None:
+        """Airborne: the ship leaves its steady launch course for the requested route (a live sim parameter)."""
+        a = self.args
+        if self.launcher.launch_route() == a.route:
+            return
+        now = time.time()
+        pid = f"sil-route-{uuid.uuid4().hex[:8]}"
+        self.session.put(keys.params_set(keys.SIM, "sim"),
+                         encode(ParamUpdate(stamp_s=now, sample_time_s=now, id=pid, values={"route": a.route})))
+        with self.watch.lock:
+            t = self.watch.truth.sim_time_s if self.watch.truth else math.nan
+            self.watch.route_started_s = t
+        log.info("airborne: the ship starts its %s route (sim time %.1f s)", a.route, t)
+
+    def _send_until_accepted(self, name: OperatorCommandName, deadline: float) -> CommandResult | None:
         while time.monotonic() < deadline and not self.launcher._stop.is_set():
             cid = self.command(name)
             if self._wait(lambda w, cid=cid: cid in w.results, 3.0, f"{name} result"):
@@ -332,8 +598,7 @@ class Mission:
         deadline = t_start + a.timeout
         outcome: str | None = None
         detail = ""
-        vid = self.vehicle
-        need = (*REQUIRED, f"rtk-relay:{vid}", f"controller:{vid}", f"fsm:{vid}", f"mavlink-gateway:{vid}")
+        need = [c.alive for c in self.launcher.children if c.required]
         if not self._wait(lambda w: all(n in w.alive for n in need), min(60.0, a.timeout), "services alive"):
             missing = sorted(set(need) - self.watch.alive)
             return self._report("timeout", f"services not alive: {', '.join(missing)}")
@@ -341,6 +606,8 @@ class Mission:
         self._wait(lambda w: w.fsm is not None and w.fsm.data_ok, min(60.0, a.timeout), "FSM data_ok")
         if self._send_until_accepted("takeoff", deadline) is None:
             return self._report("timeout", "takeoff command never accepted")
+        with self.watch.lock:
+            self.watch.takeoff_sim_time_s = self.watch.truth.sim_time_s if self.watch.truth else None
         hover = a.hover_height
 
         def at_hover(w: Watch) -> bool:
@@ -350,6 +617,7 @@ class Mission:
 
         if not self._wait(at_hover, deadline - time.monotonic(), "hover point"):
             return self._report("timeout", "never reached the hover point")
+        self._start_route()
         log.info("at the hover point; land command in %.1f s", a.land_after)
         self._wait(lambda w: False, a.land_after, "land-after delay")
         if self._send_until_accepted("land", deadline) is None:
@@ -373,8 +641,8 @@ class Mission:
         if c is not None:
             outcome = c.outcome
             detail = c.detail
-            # give the FSM a moment to confirm LANDED (disarm) for the record
-            self._wait(lambda w: w.fsm is not None and w.fsm.state == "LANDED", 5.0, "FSM LANDED")
+            # give the FSM time to confirm LANDED (the land detector, then the disarm: disarm_timeout_s 8 s at most)
+            self._wait(lambda w: w.fsm is not None and w.fsm.state == "LANDED", 12.0, "FSM LANDED")
         else:
             outcome = "aborted"
             detail = f.reason if f else ""
@@ -401,6 +669,12 @@ class Mission:
                 "gusts": a.gusts,
                 "ship_speed_mps": a.ship_speed,
                 "route": a.route,
+                "autopilot": getattr(a, "autopilot", "builtin"),
+                "launch_route": self.launcher.launch_route(),
+                "route_started_sim_time_s": (round(self.watch.route_started_s, 2)
+                                             if self.watch.route_started_s is not None else None),
+                "takeoff_accepted_sim_time_s": (round(self.watch.takeoff_sim_time_s, 2)
+                                                if self.watch.takeoff_sim_time_s is not None else None),
                 "sea_state": a.sea_state,
                 "seed": a.seed,
                 "retries": f.retries if f else None,
@@ -412,6 +686,7 @@ class Mission:
                 "fsm_states": [{"sim_time_s": round(t, 2), "state": s, "reason": r}
                                for t, s, r in self.watch.states_seen],
                 "services": self.launcher.services(),
+                "restarts": {c.name: c.restarts for c in self.launcher.children if c.restarts or c.exits},
             }
         return rep
 
@@ -436,6 +711,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--turbulence", choices=["light", "moderate"], default="light", help="Dryden intensity")
     p.add_argument("--deck-radius", type=float, default=1.5, help="deck radius, m (reported)")
     p.add_argument("--hover-height", type=float, default=15.0, help="hover height above the deck, m")
+    p.add_argument("--autopilot", choices=["builtin", "ardupilot"], default="builtin",
+                   help="builtin (default): the sim's ArduCopter emulation; ardupilot: a real ArduCopter SITL "
+                        "(--ardupilot-sitl) flies the sim's vehicle through its JSON physics interface")
+    p.add_argument("--ardupilot-sitl", default=os.environ.get(SITL_ENV) or None, metavar="PATH",
+                   help=f"ArduCopter SITL binary (build/sitl/bin/arducopter of an ArduPilot tree; default "
+                        f"${SITL_ENV})")
+    p.add_argument("--sitl-boot", action="store_true",
+                   help="built-in autopilot: boot like ArduCopter SITL (arming refused until 24 s, then until 44 s "
+                        "without a position estimate), to compare with --autopilot ardupilot on the same ship")
+    p.add_argument("--sitl-instance", type=int, default=0, metavar="N",
+                   help="ArduPilot SITL instance -I N: MAVLink TCP 5760+10N, JSON UDP 9002+10N (default 0; "
+                        "--free-ports picks a free one)")
     p.add_argument("--vehicle", default="hexa1", help="vehicle id")
     p.add_argument("--config", default=None, help="deckland TOML config passed to every service")
     p.add_argument("--free-ports", action="store_true", help="pick free ports for everything (tests, parallel runs)")
@@ -449,6 +736,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log-dir", default=None,
                    help="MCAP files and each service's log lines (DIR/<service>.log) go here")
     p.add_argument("--quiet", action="store_true", help="do not echo the services' log lines")
+    p.add_argument("--restart", action=argparse.BooleanOptionalAction, default=True,
+                   help="restart a service that exits, with a backoff, as systemd does in the field (default on; "
+                        "the sim is never restarted: its exit ends the run)")
     p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
     return p
 
@@ -460,6 +750,12 @@ def main(argv: list[str] | None = None) -> int:
     setup_logging(args.log_level)
     scripted = args.land_after is not None
     launcher = Launcher(args)
+    problems = launcher.check()
+    if problems:
+        for msg in problems:
+            log.error("cannot start %s", msg)
+        log.error("nothing started: fix the option(s) above")
+        return 2
 
     def on_signal(signum: int, _frame: Any) -> None:
         log.info("signal %d: stopping all services", signum)
@@ -484,9 +780,9 @@ def main(argv: list[str] | None = None) -> int:
             log.info("SIL running; Ctrl-C stops every service")
             reported: set[str] = set()
             while not launcher._stop.wait(0.5):
-                # a service that exits is reported (the ground station shows it dead); the rest keeps running,
-                # so a service can be restarted by hand (`deckland run NAME ...`) while the SIL flies
-                for c in launcher.dead_children():
+                # a service that exits is restarted after a backoff (the ground station shows it dead meanwhile);
+                # one that is not (the sim, or --no-restart) is reported and the rest keeps running
+                for c in launcher.supervise():
                     if c.name not in reported:
                         reported.add(c.name)
                         log.error("%s exited with code %s; the other services keep running (Ctrl-C stops all)",

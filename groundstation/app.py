@@ -19,24 +19,19 @@ from pathlib import Path
 from typing import Any
 
 import viser
-from deckland.shared import keys
-from deckland.shared.codec import DecodeError, decode, encode
+from deckland.shared import graph, keys
+from deckland.shared.codec import DecodeError, decode
+from deckland.shared.deck import within_deck
 from deckland.shared.messages import (
-    AutopilotOdometry,
-    AutopilotStatus,
+    GROUNDSTATION_SOURCE,
+    AutopilotCommand,
     CommandResult,
     ContactEvent,
-    DeckState,
-    FsmState,
-    Health,
     OperatorCommand,
     OperatorCommandName,
     ParamState,
     ParamUpdate,
-    ParamUpdateResult,
-    RtkSolution,
-    SimTruth,
-    VelocityCommand,
+    force_disarm_confirmation,
 )
 from deckland.shared.service import Service
 
@@ -80,6 +75,7 @@ class GroundStation:
         self.params = params
         self.store = Store()
         self._actions: queue.SimpleQueue[Callable[[], None]] = queue.SimpleQueue()
+        self._force_disarm_ids: set[str] = set()
         self._zenoh: list[Any] = []
         self._last_ui = 0.0
         self._last_plot = 0.0
@@ -104,18 +100,21 @@ class GroundStation:
         def latest(name: str) -> Callable[[Any, float], None]:
             return lambda msg, now: st.put(name, msg, now)
 
-        s.subscribe(keys.fsm_state(v), FsmState, latest(FSM))
-        s.subscribe(keys.platform_state(), DeckState, latest(DECK))
-        s.subscribe(keys.autopilot_odometry(v), AutopilotOdometry, latest(ODOM))
-        s.subscribe(keys.autopilot_status(v), AutopilotStatus, latest(STATUS))
-        s.subscribe(keys.controller_command(v), VelocityCommand, latest(VCMD))
-        s.subscribe(keys.sim_truth(), SimTruth, latest(TRUTH))
-        s.subscribe(f"{keys.ROOT}/*/rtk/solution", RtkSolution, lambda m, now: st.put_rtk(m, now))
-        s.subscribe(keys.ALL_HEALTH, Health, lambda m, now: st.put_health(m, now))
-        s.subscribe(keys.ALL_PARAMS, ParamState, lambda m, now: st.put_params(m, now))
-        s.subscribe(keys.ALL_PARAMS + "/result", ParamUpdateResult, lambda m, now: st.event("param_result", m, now))
-        s.subscribe(keys.fsm_command_result(v), CommandResult, lambda m, now: st.event("command_result", m, now))
-        s.subscribe(keys.sim_contact(), ContactEvent, lambda m, now: st.event("contact", m, now))
+        s.subscribe(graph.FSM_STATE, latest(FSM), vehicle=v)
+        s.subscribe(graph.DECK_STATE, latest(DECK))
+        s.subscribe(graph.AUTOPILOT_ODOMETRY, latest(ODOM), vehicle=v)
+        s.subscribe(graph.AUTOPILOT_STATUS, latest(STATUS), vehicle=v)
+        s.subscribe(graph.AUTOPILOT_PARAMS, latest("autopilot_params"), vehicle=v)  # stored; not drawn yet
+        s.subscribe(graph.VELOCITY_COMMAND, latest(VCMD), vehicle=v)
+        s.subscribe(graph.SIM_TRUTH, latest(TRUTH))
+        s.subscribe(graph.RTK_SOLUTION, lambda m, now: st.put_rtk(m, now), rover=graph.ANY)
+        s.subscribe(graph.HEALTH, lambda m, now: st.put_health(m, now), scope=graph.ANY, service=graph.ANY)
+        s.subscribe(graph.PARAMS, lambda m, now: st.put_params(m, now), scope=graph.ANY, service=graph.ANY)
+        s.subscribe(graph.PARAMS_RESULT, lambda m, now: st.event("param_result", m, now), scope=graph.ANY,
+                    service=graph.ANY)
+        s.subscribe(graph.FSM_COMMAND_RESULT, lambda m, now: st.event("command_result", m, now), vehicle=v)
+        s.subscribe(graph.SIM_CONTACT, lambda m, now: st.event("contact", m, now))
+        s.subscribe(graph.AUTOPILOT_COMMAND_RESULT, self._on_autopilot_result, vehicle=v)
         self._zenoh.append(s.session.liveliness().declare_subscriber(keys.ALL_ALIVE, self._on_alive, history=True))
 
     def _on_alive(self, sample: Any) -> None:
@@ -156,15 +155,33 @@ class GroundStation:
         now = time.time()
         cid = new_command_id()
         msg = OperatorCommand(stamp_s=now, sample_time_s=now, id=cid, command=command, source="groundstation")
-        self.svc.session.put(keys.fsm_command(self.vehicle), encode(msg))
+        self.svc.put(graph.FSM_COMMAND, msg, vehicle=self.vehicle)
         self.svc.counters["commands_sent"] += 1
         log.info("operator command %s (%s)", command, cid)
         return cid
 
+    def send_force_disarm(self) -> str:
+        """The emergency kill, after the operator confirmed it in the dialog: an AutopilotCommand straight to the
+        gateway (the FSM refuses a disarm in flight), with the confirmation the gateway requires in flight."""
+        now = time.time()
+        cid = new_command_id()
+        msg = AutopilotCommand(stamp_s=now, sample_time_s=now, id=cid, action="force_disarm",
+                               source=GROUNDSTATION_SOURCE, confirmation=force_disarm_confirmation(cid))
+        self._force_disarm_ids.add(cid)
+        self.svc.put(graph.AUTOPILOT_COMMAND, msg, vehicle=self.vehicle)
+        self.svc.counters["force_disarms_sent"] += 1
+        log.warning("operator confirmed force_disarm (%s): stopping the motors", cid)
+        return cid
+
+    def _on_autopilot_result(self, m: CommandResult, now: float) -> None:
+        if m.id in self._force_disarm_ids:  # the gateway answers every autopilot command; only ours are shown
+            self._force_disarm_ids.discard(m.id)
+            self.store.event("command_result", m, now)
+
     def send_params(self, scope: str, service: str, request_id: str, values: dict) -> None:
         now = time.time()
         msg = ParamUpdate(stamp_s=now, sample_time_s=now, id=request_id, values=values)
-        self.svc.session.put(keys.params_set(scope, service), encode(msg))
+        self.svc.put(graph.PARAMS_SET, msg, scope=scope, service=service)
         self.svc.counters["param_updates_sent"] += 1
         log.info("parameter update for %s/%s: %s (%s)", scope, service, values, request_id)
 
@@ -179,7 +196,7 @@ class GroundStation:
         self.scene = ScenePanel(self.server, self.params, ground_image)
         with gui.add_folder("Commands", expand_by_default=True):
             self.banner: viser.GuiHtmlHandle = gui.add_html("")
-            self.commands = CommandPanel(gui, self.send_command, self.enqueue_ui)
+            self.commands = CommandPanel(gui, self.send_command, self.enqueue_ui, self.send_force_disarm)
             self.events: viser.GuiHtmlHandle = gui.add_html("")
         with gui.add_folder("Status", expand_by_default=True):
             self.status: viser.GuiHtmlHandle = gui.add_html(rows_to_html([]))
@@ -253,9 +270,9 @@ class GroundStation:
                 if self._params_seen.get(key) != item.recv_s:
                     self._params_seen[key] = item.recv_s
                     self.tuning.show_state(item.msg)
-                    alive = snap.alive.get(key)
-                    if alive is not None:
-                        self.tuning.set_alive(*key, alive[0])
+                    seen = snap.alive.get(key)
+                    if seen is not None:
+                        self.tuning.set_alive(*key, seen[0])
         for key, (alive, _) in snap.alive.items():
             if self._alive_seen.get(key) != alive:
                 self._alive_seen[key] = alive
@@ -296,8 +313,9 @@ class GroundStation:
 
     def _cylinders(self, snap: Any) -> Cylinders:
         p = self.params
-        fallback = Cylinders(p.large_cylinder_radius_m, p.large_cylinder_top_m, p.small_cylinder_radius_m,
-                             p.small_cylinder_bottom_m, p.small_cylinder_top_m)
+        fallback = Cylinders(within_deck(p.large_cylinder_radius_m, p.deck_radius_m), p.large_cylinder_top_m,
+                             within_deck(p.small_cylinder_radius_m, p.deck_radius_m), p.small_cylinder_bottom_m,
+                             p.small_cylinder_top_m)
         fsm = self._fsm_params(snap)
         return cylinders_from(fsm.msg.values if fsm is not None else None, fallback)
 

@@ -31,8 +31,10 @@ class CommandPanel:
     OperatorCommand; ``enqueue_ui(fn)`` runs ``fn()`` in the UI thread."""
 
     def __init__(self, gui: viser.GuiApi, send: Callable[[OperatorCommandName], str],
-                 enqueue_ui: Callable[[Callable[[], None]], None]) -> None:
+                 enqueue_ui: Callable[[Callable[[], None]], None],
+                 send_force_disarm: Callable[[], str] | None = None) -> None:
         self._send = send
+        self._send_force_disarm = send_force_disarm
         self._enqueue_ui = enqueue_ui
         self.pending: Pending | None = None
         self.last_text = "no command sent yet"
@@ -75,13 +77,29 @@ class CommandPanel:
             client.gui.add_markdown("Disarming in flight **drops the vehicle**. Disarm only on the deck or in an "
                                     "emergency.")
             yes = client.gui.add_button("Confirm disarm", color="red", icon=viser.Icon.POWER)
+            kill = None
+            if self._send_force_disarm is not None:
+                client.gui.add_markdown("The FSM disarms only on the ground. **Emergency kill** stops the motors in "
+                                        "flight (the gateway's force_disarm).")
+                kill = client.gui.add_button("EMERGENCY: stop the motors in flight", color="red",
+                                             icon=viser.Icon.ALERT_TRIANGLE)
             no = client.gui.add_button("Cancel")
 
         def confirm(_e: viser.GuiEvent) -> None:
             self._click("disarm")
             self._enqueue_ui(modal.close)
 
+        def confirm_kill(_e: viser.GuiEvent) -> None:
+            assert self._send_force_disarm is not None
+            cid = self._send_force_disarm()
+            p = Pending(cid, "force_disarm", time.time())
+            self._sent[cid] = p
+            self._enqueue_ui(lambda: self._set_pending(p))
+            self._enqueue_ui(modal.close)
+
         yes.on_click(confirm)
+        if kill is not None:
+            kill.on_click(confirm_kill)
         no.on_click(lambda _e: self._enqueue_ui(modal.close))
 
     def on_result(self, res: CommandResult) -> None:

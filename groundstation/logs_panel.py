@@ -6,7 +6,7 @@ Wiring (in ``GroundStation._build_ui`` / ``_subscribe`` / ``tick``; all calls in
     from deckland.groundstation.logs_panel import LogsPanel
     with side.add_tab("Logs", viser.Icon.DATABASE):
         self.logs = LogsPanel(gui, log_dir=Path("logs"), enqueue_ui=self.enqueue_ui)
-    svc.subscribe("deckland/*/health/recorder", Health,
+    svc.subscribe(graph.HEALTH, scope=graph.ANY, service="recorder",
                   callback=lambda m, t: self.enqueue_ui(lambda: self.logs.on_health(m, t)))
     ...
     self.logs.tick(now)            # in tick(); rescans the directory at most once per second
@@ -75,7 +75,7 @@ def recorder_rows(healths: dict[str, tuple[Health, float]], now: float) -> list[
             continue
         level = "ok" if h.status == "ok" else "bad"
         text = f"{h.status}: {c.get('recorded', 0)} msgs, {c.get('files_opened', 0)} file(s)"
-        lost = c.get("lost_write_error", 0) + c.get("dropped_queue_full", 0)
+        lost = c.get("lost", c.get("lost_write_error", 0) + c.get("dropped_queue_full", 0))
         if lost:
             text += f", {lost} lost"
         rows.append((f"recorder {scope}", text, level))
@@ -186,7 +186,12 @@ class LogsPanel:
             except Exception as exc:  # a broken file must not take the ground station down
                 msg = f"<b>failed:</b> {html.escape(str(exc))}"
                 done = lambda: self._set(self.output, "output", msg)  # noqa: E731
-            self._enqueue(lambda: (done(), setattr(self, "_busy", False)))
+
+            def finish() -> None:
+                done()
+                self._busy = False
+
+            self._enqueue(finish)
         threading.Thread(target=run, name="logs-panel", daemon=True).start()
 
     def _info_job(self, path: Path) -> Callable[[], None]:

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from deckland.shared.deck import within_deck
 from deckland.shared.messages import (
     AutopilotOdometry,
     AutopilotStatus,
@@ -355,6 +356,10 @@ def cylinders_from(values: dict[str, Any] | None, fallback: Cylinders) -> Cylind
                 break
     if not found:
         return fallback
+    deck = values.get("deck_radius_m")
+    if isinstance(deck, int | float) and not isinstance(deck, bool):  # as the fsm uses them: never wider than the deck
+        out.large_radius_m = within_deck(out.large_radius_m, float(deck))
+        out.small_radius_m = within_deck(out.small_radius_m, float(deck))
     return out
 
 

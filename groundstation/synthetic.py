@@ -14,15 +14,17 @@ import logging
 import math
 import sys
 import time
+from typing import Annotated, Any
 
-from deckland.shared import keys
+from deckland.shared import graph, keys
+from deckland.shared.deck import DEFAULT_RADIUS_M
 from deckland.shared.messages import (
     AutopilotOdometry,
     AutopilotStatus,
     CommandResult,
     DeckState,
     FsmState,
-    OperatorCommand,
+    FsmStateName,
     RtkSolution,
     SimTruth,
     VelocityCommand,
@@ -35,13 +37,14 @@ log = logging.getLogger("deckland.synthetic")
 
 
 class SyntheticFsmParams(Params, kw_only=True):
-    hover_height_m: Float("m", 4.0, 50.0, "Hover height above the deck") = 15.0
-    large_cylinder_radius_m: Float("m", 0.5, 10.0, "Large cylinder radius") = 1.5
-    small_cylinder_radius_m: Float("m", 0.5, 10.0, "Small cylinder radius") = 1.5
-    small_cylinder_bottom_m: Float("m", 0.5, 10.0, "Small cylinder bottom above the deck") = 2.0
-    small_cylinder_top_m: Float("m", 1.0, 20.0, "Small cylinder top above the deck") = 4.0
-    descent_rate_mps: Float("m/s", 0.05, 3.0, "Descent rate in DESCENT") = 1.0
-    kp_xy: Float("1/s", 0.0, 5.0, "Horizontal proportional gain") = 0.2
+    hover_height_m: Annotated[float, Float("m", 4.0, 50.0, "Hover height above the deck")] = 15.0
+    large_cylinder_radius_m: Annotated[float, Float("m", 0.5, 10.0, "Large cylinder radius")] = 1.5
+    small_cylinder_radius_m: Annotated[float, Float("m", 0.5, 10.0, "Small cylinder radius")] = 1.5
+    small_cylinder_bottom_m: Annotated[float, Float("m", 0.5, 10.0,
+                                                    "Small cylinder bottom above the deck")] = 2.0
+    small_cylinder_top_m: Annotated[float, Float("m", 1.0, 20.0, "Small cylinder top above the deck")] = 4.0
+    descent_rate_mps: Annotated[float, Float("m/s", 0.05, 3.0, "Descent rate in DESCENT")] = 1.0
+    kp_xy: Annotated[float, Float("1/s", 0.0, 5.0, "Horizontal proportional gain")] = 0.2
 
 
 class SyntheticWorld:
@@ -50,7 +53,7 @@ class SyntheticWorld:
     def __init__(self, params: SyntheticFsmParams, t0: float) -> None:
         self.p = params
         self.t0 = t0
-        self.state = "HOVER"
+        self.state: FsmStateName = "HOVER"
         self.state_since = t0
         self.reason = "start"
         self.land_requested = False
@@ -86,7 +89,7 @@ class SyntheticWorld:
             return True, ""
         return False, f"unknown command {name}"
 
-    def _go(self, state: str, reason: str, now: float) -> None:
+    def _go(self, state: FsmStateName, reason: str, now: float) -> None:
         self.state, self.reason, self.state_since = state, reason, now
 
     def deck(self, t: float) -> tuple[float, float, float, float, float]:
@@ -126,12 +129,15 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.time()
     world = SyntheticWorld(svc.params, t0)
     svc.on_params(lambda p: setattr(world, "p", p))
-    cmds = svc.subscribe_queue(keys.fsm_command(v), OperatorCommand)
-    pub = {name: svc.publisher(key) for name, key in {
-        "fsm": keys.fsm_state(v), "deck": keys.platform_state(), "truth": keys.sim_truth(),
-        "vcmd": keys.controller_command(v), "status": keys.autopilot_status(v), "odom": keys.autopilot_odometry(v),
-        "rtk_v": keys.rtk_solution(v), "rtk_p": keys.rtk_solution(keys.PLATFORM),
-        "result": keys.fsm_command_result(v)}.items()}
+    cmds = svc.subscribe_queue(graph.FSM_COMMAND, vehicle=v)
+    pub: dict[str, Any] = {
+        "fsm": svc.publisher(graph.FSM_STATE, vehicle=v), "deck": svc.publisher(graph.DECK_STATE),
+        "truth": svc.publisher(graph.SIM_TRUTH), "vcmd": svc.publisher(graph.VELOCITY_COMMAND, vehicle=v),
+        "status": svc.publisher(graph.AUTOPILOT_STATUS, vehicle=v),
+        "odom": svc.publisher(graph.AUTOPILOT_ODOMETRY, vehicle=v),
+        "rtk_v": svc.publisher(graph.RTK_SOLUTION, rover=v),
+        "rtk_p": svc.publisher(graph.RTK_SOLUTION, rover=keys.PLATFORM),
+        "result": svc.publisher(graph.FSM_COMMAND_RESULT, vehicle=v)}
     last = [t0]
     n = [0]
 
@@ -149,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
         on, oe = world.offset(t)
         vn_, ve_, vd_ = dn + on, de + oe, dd - world.height_m
         err = math.hypot(on, oe)
-        s = dict(stamp_s=now, sample_time_s=now)
+        s: dict[str, Any] = dict(stamp_s=now, sample_time_s=now)
         pub["deck"].put(DeckState(**s, valid=True, north_m=dn, east_m=de, down_m=dd, vn_mps=3.0, ve_mps=0.0,
                                   vd_mps=dvd, down_filtered_m=0.0, mean_down_m=0.0, heave_up_m=-dd,
                                   heave_sigma_m=0.28, heading_rad=hdg, speed_mps=3.0, rtk_fix="fix"))
@@ -163,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
                 vehicle_pitch_rad=-0.12, vehicle_yaw_rad=hdg, deck_north_m=dn, deck_east_m=de, deck_down_m=dd,
                 deck_vn_mps=3.0, deck_ve_mps=0.0, deck_vd_mps=dvd, deck_roll_rad=0.04 * math.sin(t / 3),
                 deck_pitch_rad=0.02 * math.sin(t / 4), ship_heading_rad=hdg, wind_n_mps=-4.0, wind_e_mps=4.0,
-                wind_d_mps=0.0, sea_state=4, armed=world.armed, mode="GUIDED", on_deck=False, deck_radius_m=2.5))
+                wind_d_mps=0.0, sea_state=4, armed=world.armed, mode="GUIDED", on_deck=False, deck_radius_m=DEFAULT_RADIUS_M))
         if n[0] % 2 == 0:
             pub["fsm"].put(FsmState(
                 **s, state=world.state, time_in_state_s=now - world.state_since, land_requested=world.land_requested,

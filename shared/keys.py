@@ -1,118 +1,96 @@
-"""Every zenoh key expression deckland uses, in one place.
-
-Layout (``<v>`` = vehicle id, ``<rover>`` = an RTK rover name such as the vehicle id or ``platform``,
-``<scope>/<service>`` = where a service lives and its name):
-
-    deckland/<rover>/rtk/solution            RtkSolution      rtk-relay  -> estimator, controller, fsm, UI
-    deckland/platform/state                  DeckState        platform-estimator -> controller, fsm, UI
-    deckland/<v>/autopilot/odometry          AutopilotOdometry   mavlink-gateway -> controller, UI
-    deckland/<v>/autopilot/status            AutopilotStatus     mavlink-gateway -> fsm, UI
-    deckland/<v>/autopilot/command           AutopilotCommand    fsm -> mavlink-gateway
-    deckland/<v>/autopilot/command_result    CommandResult       mavlink-gateway -> fsm, UI
-    deckland/<v>/controller/command          VelocityCommand     controller -> mavlink-gateway, UI
-    deckland/<v>/fsm/state                   FsmState            fsm -> controller, UI
-    deckland/<v>/fsm/command                 OperatorCommand     UI / launcher -> fsm
-    deckland/<v>/fsm/command_result          CommandResult       fsm -> UI / launcher
-    deckland/sim/truth                       SimTruth            sim -> UI, tests, launcher
-    deckland/sim/contact                     ContactEvent        sim -> launcher, UI
-    deckland/<scope>/health/<service>        Health              every service, 1 Hz
-    deckland/<scope>/alive/<service>         (liveliness token)  every service
-    deckland/<scope>/params/<service>        ParamState          every service: current values + definitions
-                                                                 (published on change; also a queryable)
-    deckland/<scope>/params/<service>/set    ParamUpdate         anyone -> the service
-    deckland/<scope>/params/<service>/result ParamUpdateResult   the service -> anyone
-"""
+"""Concrete zenoh keys, formatted from the topics declared in :mod:`deckland.shared.graph` (the one place that
+holds every key template, its schema and its QoS). These helpers are shorthands for code that needs a key string
+(tests, tools); services subscribe and publish by :class:`~deckland.shared.graph.Topic`."""
 
 from __future__ import annotations
 
-ROOT = "deckland"
+from . import graph as g
+from .graph import ROOT, check_segment
+
+__all__ = ["ROOT", "check_segment"]
+
 PLATFORM = "platform"
 SIM = "sim"
 GROUND = "ground"
 
-_SEGMENT_FORBIDDEN = set("/*$?#@ ")
-
-
-def check_segment(name: str) -> str:
-    """Validate one key segment (vehicle id, rover name, service name)."""
-    if not name or any(c in _SEGMENT_FORBIDDEN for c in name):
-        raise ValueError(f"invalid key segment {name!r}: must be non-empty and contain none of '/*$?#@ '")
-    return name
-
 
 def rtk_solution(rover: str) -> str:
-    return f"{ROOT}/{check_segment(rover)}/rtk/solution"
+    return g.RTK_SOLUTION.key_for(rover=rover)
 
 
 def platform_state() -> str:
-    return f"{ROOT}/{PLATFORM}/state"
+    return g.DECK_STATE.key_for()
 
 
 def autopilot_odometry(vehicle: str) -> str:
-    return f"{ROOT}/{check_segment(vehicle)}/autopilot/odometry"
+    return g.AUTOPILOT_ODOMETRY.key_for(vehicle=vehicle)
 
 
 def autopilot_status(vehicle: str) -> str:
-    return f"{ROOT}/{check_segment(vehicle)}/autopilot/status"
+    return g.AUTOPILOT_STATUS.key_for(vehicle=vehicle)
 
 
 def autopilot_command(vehicle: str) -> str:
-    return f"{ROOT}/{check_segment(vehicle)}/autopilot/command"
+    return g.AUTOPILOT_COMMAND.key_for(vehicle=vehicle)
 
 
 def autopilot_command_result(vehicle: str) -> str:
-    return f"{ROOT}/{check_segment(vehicle)}/autopilot/command_result"
+    return g.AUTOPILOT_COMMAND_RESULT.key_for(vehicle=vehicle)
+
+
+def autopilot_params(vehicle: str) -> str:
+    return g.AUTOPILOT_PARAMS.key_for(vehicle=vehicle)
 
 
 def controller_command(vehicle: str) -> str:
-    return f"{ROOT}/{check_segment(vehicle)}/controller/command"
+    return g.VELOCITY_COMMAND.key_for(vehicle=vehicle)
 
 
 def fsm_state(vehicle: str) -> str:
-    return f"{ROOT}/{check_segment(vehicle)}/fsm/state"
+    return g.FSM_STATE.key_for(vehicle=vehicle)
 
 
 def fsm_command(vehicle: str) -> str:
-    return f"{ROOT}/{check_segment(vehicle)}/fsm/command"
+    return g.FSM_COMMAND.key_for(vehicle=vehicle)
 
 
 def fsm_command_result(vehicle: str) -> str:
-    return f"{ROOT}/{check_segment(vehicle)}/fsm/command_result"
+    return g.FSM_COMMAND_RESULT.key_for(vehicle=vehicle)
 
 
 def sim_truth() -> str:
-    return f"{ROOT}/{SIM}/truth"
+    return g.SIM_TRUTH.key_for()
 
 
 def sim_contact() -> str:
-    return f"{ROOT}/{SIM}/contact"
+    return g.SIM_CONTACT.key_for()
 
 
 def health(scope: str, service: str) -> str:
-    return f"{ROOT}/{check_segment(scope)}/health/{check_segment(service)}"
+    return g.HEALTH.key_for(scope=scope, service=service)
 
 
 def alive(scope: str, service: str) -> str:
-    return f"{ROOT}/{check_segment(scope)}/alive/{check_segment(service)}"
+    return g.ALIVE_KEY.format(scope=check_segment(scope), service=check_segment(service))
 
 
 def params(scope: str, service: str) -> str:
-    return f"{ROOT}/{check_segment(scope)}/params/{check_segment(service)}"
+    return g.PARAMS.key_for(scope=scope, service=service)
 
 
 def params_set(scope: str, service: str) -> str:
-    return params(scope, service) + "/set"
+    return g.PARAMS_SET.key_for(scope=scope, service=service)
 
 
 def params_result(scope: str, service: str) -> str:
-    return params(scope, service) + "/result"
+    return g.PARAMS_RESULT.key_for(scope=scope, service=service)
 
 
 # Wildcards for watchers (UI, recorder, launcher)
 ALL = f"{ROOT}/**"
-ALL_HEALTH = f"{ROOT}/*/health/*"
-ALL_ALIVE = f"{ROOT}/*/alive/*"
-ALL_PARAMS = f"{ROOT}/*/params/*"
+ALL_HEALTH = g.HEALTH.pattern()
+ALL_ALIVE = g.ALIVE_KEY.format(scope=g.ANY, service=g.ANY)
+ALL_PARAMS = g.PARAMS.pattern()
 
 
 def parse_alive(key: str) -> tuple[str, str] | None:

@@ -1,17 +1,22 @@
 """Typed, validated parameters: one structure per service, editable live.
 
-Declare a service's parameters as a ``Params`` subclass whose fields use :func:`Float`, :func:`Int`, :func:`Bool`
-or :func:`Choice` annotations (unit, range, description), with the default as the field's value::
+Declare a service's parameters as a ``Params`` subclass whose fields are ``Annotated`` with :func:`Float`,
+:func:`Int`, :func:`Bool`, :func:`Text` or :func:`Choice` (unit, range, description), with the default as the field's
+value; the type inside ``Annotated`` is the field's Python type (``Literal[...]`` of the choices for a ``Choice``)::
 
     class ControllerParams(Params, kw_only=True):
-        kp_z: Float("1/s", 0.0, 10.0, "Altitude PID proportional gain") = 1.3
+        kp_z: Annotated[float, Float("1/s", 0.0, 10.0, "Altitude PID proportional gain")] = 1.3
+        yaw_mode: Annotated[Literal["fixed", "ship"], Choice("Heading to hold")] = "ship"
+
+Each helper returns the ``msgspec.Meta`` that msgspec validates against (and :func:`definitions` reads), so mypy
+sees an ordinary typed field.
 
 Values outside their range are refused with a message naming the parameter, its range and unit.
 """
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal, TypeVar
+from typing import Any, TypeVar
 
 import msgspec
 
@@ -32,24 +37,29 @@ class Params(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """Base class of every service's parameter structure."""
 
 
-def Float(unit: str, lo: float | None, hi: float | None, description: str) -> Any:  # noqa: N802
-    return Annotated[float, msgspec.Meta(ge=lo, le=hi, description=description, extra={"unit": unit})]
+def Float(unit: str, lo: float | None, hi: float | None, description: str) -> msgspec.Meta:  # noqa: N802
+    """A float parameter in ``[lo, hi]`` (None: unbounded), in ``unit``: ``Annotated[float, Float(...)]``."""
+    return msgspec.Meta(ge=lo, le=hi, description=description, extra={"unit": unit})
 
 
-def Int(unit: str, lo: int | None, hi: int | None, description: str) -> Any:  # noqa: N802
-    return Annotated[int, msgspec.Meta(ge=lo, le=hi, description=description, extra={"unit": unit})]
+def Int(unit: str, lo: int | None, hi: int | None, description: str) -> msgspec.Meta:  # noqa: N802
+    """An int parameter in ``[lo, hi]`` (None: unbounded), in ``unit``: ``Annotated[int, Int(...)]``."""
+    return msgspec.Meta(ge=lo, le=hi, description=description, extra={"unit": unit})
 
 
-def Bool(description: str) -> Any:  # noqa: N802
-    return Annotated[bool, msgspec.Meta(description=description)]
+def Bool(description: str) -> msgspec.Meta:  # noqa: N802
+    """A bool parameter: ``Annotated[bool, Bool(...)]``."""
+    return msgspec.Meta(description=description)
 
 
-def Choice(description: str, *choices: str) -> Any:  # noqa: N802
-    return Annotated[Literal[choices], msgspec.Meta(description=description)]
+def Choice(description: str) -> msgspec.Meta:  # noqa: N802
+    """One of the strings of the ``Literal``: ``Annotated[Literal["a", "b"], Choice(...)]``."""
+    return msgspec.Meta(description=description)
 
 
-def Text(description: str) -> Any:  # noqa: N802
-    return Annotated[str, msgspec.Meta(description=description)]
+def Text(description: str) -> msgspec.Meta:  # noqa: N802
+    """A free string parameter: ``Annotated[str, Text(...)]``."""
+    return msgspec.Meta(description=description)
 
 
 def definitions(cls: type[Params]) -> list[ParamDefinition]:
@@ -57,7 +67,7 @@ def definitions(cls: type[Params]) -> list[ParamDefinition]:
     out: list[ParamDefinition] = []
     for fld in info.fields:  # type: ignore[attr-defined]
         t = fld.type
-        extra: dict = {}
+        extra: dict[str, Any] = {}
         desc = ""
         lo = hi = None
         if isinstance(t, msgspec.inspect.Metadata):

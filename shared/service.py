@@ -6,8 +6,8 @@ An adapter looks like::
     def run(ctx: ServiceContext) -> int:
         svc = Service(ctx, params=ControllerParams())
         core = Controller(svc.params)
-        deck = svc.subscribe(keys.platform_state(), DeckState)          # latest value
-        out = svc.publisher(keys.controller_command(ctx.vehicle))
+        deck = svc.subscribe(graph.DECK_STATE)                          # latest value, decoded as DeckState
+        out = svc.publisher(graph.VELOCITY_COMMAND, vehicle=ctx.vehicle)  # the topic's QoS
         svc.on_params(lambda p: core.set_params(p))
 
         def tick(now: float) -> None:
@@ -32,15 +32,14 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
 
-import msgspec
-
-from . import keys
+from . import graph, keys
 from .codec import DecodeError, decode, encode
-from .messages import Health, HealthStatus, ParamState, ParamUpdate, ParamUpdateResult
+from .messages import Health, HealthStatus, Message, ParamState, ParamUpdate, ParamUpdateResult
 from .params import ParamError, Params, as_dict, definitions, update
+from .sdnotify import sd_notify
 from .zenoh_config import ZenohSettings, open_session
 
-T = TypeVar("T", bound=msgspec.Struct)
+T = TypeVar("T", bound=Message)
 P = TypeVar("P", bound=Params)
 
 
@@ -54,6 +53,17 @@ class ServiceContext:
     zenoh: ZenohSettings
     args: argparse.Namespace = field(default_factory=argparse.Namespace)
     config: dict[str, Any] = field(default_factory=dict)  # this service's section of the config file
+    check_only: bool = False  # `deckland run NAME --check` and the SIL launcher: validate, then stop
+
+    def validated(self) -> None:
+        """Called by an adapter once its options and parameters are checked, before anything with a side effect
+        (sockets, files, zenoh); in a check run this ends the start cleanly."""
+        if self.check_only:
+            raise CheckOnly(self.name)
+
+
+class CheckOnly(Exception):  # noqa: N818 (a signal, not an error)
+    """A check run got past the validation of its options, config and parameters."""
 
 
 class Received(Generic[T]):
@@ -106,15 +116,68 @@ class Queue(Generic[T]):
                 return out
 
 
-class Publisher(Generic[T]):
-    def __init__(self, svc: Service, key: str) -> None:
-        self.key = key
-        self._pub = svc.session.declare_publisher(key)
-        self._svc = svc
+class AliveWatch:
+    """Which of some services are alive: holding their liveliness token *and* heard from (their 1 Hz Health)
+    within ``heartbeat_timeout_s``. The token goes at once when a process dies; the heartbeat catches one that is
+    stopped or hung (its token lives on until zenoh's lease expires). Updated from zenoh's threads."""
 
-    def put(self, msg: msgspec.Struct) -> None:
+    def __init__(self, scope: str, services: tuple[str, ...], heartbeat_timeout_s: float = 2.5) -> None:
+        self.scope = scope
+        self.heartbeat_timeout_s = heartbeat_timeout_s
+        self._alive = dict.fromkeys(services, False)
+        self._seen: set[str] = set()
+        self._heard_s = dict.fromkeys(services, -float("inf"))
+        self._lock = threading.Lock()
+        self.losses = collections.Counter[str]()
+
+    def _on_sample(self, sample: Any) -> None:
+        parsed = keys.parse_alive(str(sample.key_expr))
+        if parsed is None or parsed[0] != self.scope or parsed[1] not in self._alive:
+            return
+        up = str(sample.kind).endswith("PUT")
+        with self._lock:
+            if self._alive[parsed[1]] and not up:
+                self.losses[parsed[1]] += 1
+            self._alive[parsed[1]] = up
+            if up:
+                self._seen.add(parsed[1])
+                self._heard_s[parsed[1]] = time.time()  # a new token counts as a sign of life
+
+    def _on_health(self, msg: Health, recv_s: float) -> None:
+        if msg.scope == self.scope and msg.service in self._heard_s:
+            with self._lock:
+                self._heard_s[msg.service] = recv_s
+
+    def snapshot(self, now: float | None = None) -> dict[str, bool]:
+        now = time.time() if now is None else now
+        with self._lock:
+            return {n: up and now - self._heard_s[n] <= self.heartbeat_timeout_s for n, up in self._alive.items()}
+
+    def gone(self, name: str) -> bool:
+        """Its token was held and is gone now: the process died (or its session closed). Not the heartbeat: a
+        late Health under load is no reason to act, and a service never seen yet is not *gone*."""
+        with self._lock:
+            return name in self._seen and not self._alive[name]
+
+
+class Publisher(Generic[T]):
+    """Publishes one topic's messages on one key, with the topic's QoS; refuses a message of another schema."""
+
+    def __init__(self, svc: Service, topic: graph.Topic[T], key: str, count: bool = True) -> None:
+        self.key = key
+        self.topic = topic
+        self._pub = svc.session.declare_publisher(key, **topic.qos.publisher_options())
+        self._svc = svc
+        self._count = count
+        self._tx_name = f"tx:{topic.name}"
+
+    def put(self, msg: T) -> None:
+        if type(msg) is not self.topic.schema:
+            raise TypeError(f"{self.key} carries {self.topic.schema.__name__}, not {type(msg).__name__}")
         self._pub.put(encode(msg))
-        self._svc.counters["tx"] += 1
+        if self._count:
+            self._svc.counters["tx"] += 1
+            self._svc.counters[self._tx_name] += 1  # per topic: what a recorder should hold (tests count it)
 
 
 class Service:
@@ -124,6 +187,7 @@ class Service:
     PARAMS_REPUBLISH_S = 5.0
 
     def __init__(self, ctx: ServiceContext, params: Params | None = None, session: Any = None) -> None:
+        ctx.validated()
         self.ctx = ctx
         self.name = ctx.name
         self.scope = ctx.scope
@@ -137,7 +201,8 @@ class Service:
         self.session = session if session is not None else open_session(ctx.zenoh)
         self._zenoh_objects: list[Any] = []
         self._token = self.session.liveliness().declare_token(keys.alive(self.scope, self.name))
-        self._health_pub = self.session.declare_publisher(keys.health(self.scope, self.name))
+        me = {"scope": self.scope, "service": self.name}
+        self._health_pub = Publisher(self, graph.HEALTH, graph.HEALTH.key_for(**me), count=False)
         self._reject_log_s: dict[str, float] = {}
         # parameters
         self._params = params
@@ -145,11 +210,11 @@ class Service:
         self._params_cbs: list[Callable[[Any], None]] = []
         self._param_updates: Queue[ParamUpdate] = Queue()
         if params is not None:
-            pkey = keys.params(self.scope, self.name)
-            self._params_pub = self.session.declare_publisher(pkey)
-            self._params_result_pub = self.session.declare_publisher(keys.params_result(self.scope, self.name))
-            self._zenoh_objects.append(self.session.declare_queryable(pkey, self._on_params_query))
-            self.subscribe_queue(keys.params_set(self.scope, self.name), ParamUpdate, into=self._param_updates)
+            self._params_pub = Publisher(self, graph.PARAMS, graph.PARAMS.key_for(**me), count=False)
+            self._params_result_pub = Publisher(self, graph.PARAMS_RESULT, graph.PARAMS_RESULT.key_for(**me),
+                                                count=False)
+            self._zenoh_objects.append(self.session.declare_queryable(self._params_pub.key, self._on_params_query))
+            self.subscribe_queue(graph.PARAMS_SET, into=self._param_updates, **me)
 
     # ------------------------------------------------------------------ subscriptions
     def _decoder(self, key: str, cls: type[T], sink: Callable[[T, float], None],
@@ -177,22 +242,43 @@ class Service:
                     self.log.exception("callback for %s failed", key)
         return handler
 
-    def subscribe(self, key: str, cls: type[T], callback: Callable[[T, float], None] | None = None) -> Received[T]:
-        """Keep the latest valid message on ``key`` (which may contain wildcards)."""
+    def subscribe(self, topic: graph.Topic[T], callback: Callable[[T, float], None] | None = None,
+                  **key_values: str) -> Received[T]:
+        """Keep the latest valid message of ``topic`` on its key for ``key_values`` (``graph.ANY``: a wildcard),
+        decoded as the topic's schema; ``callback(msg, recv_s)`` runs in zenoh's thread for each."""
+        key = topic.key_for(**key_values)
         holder: Received[T] = Received()
-        sub = self.session.declare_subscriber(key, self._decoder(key, cls, holder._set, callback))
+        sub = self.session.declare_subscriber(key, self._decoder(key, topic.schema, holder._set, callback))
         self._zenoh_objects.append(sub)
         return holder
 
-    def subscribe_queue(self, key: str, cls: type[T], into: Queue[T] | None = None) -> Queue[T]:
-        """Queue every valid message on ``key`` for the loop thread (commands, events)."""
+    def subscribe_queue(self, topic: graph.Topic[T], into: Queue[T] | None = None, **key_values: str) -> Queue[T]:
+        """Queue every valid message of ``topic`` for the loop thread (commands, events)."""
+        key = topic.key_for(**key_values)
         q: Queue[T] = into if into is not None else Queue()
-        sub = self.session.declare_subscriber(key, self._decoder(key, cls, q._put, None))
+        sub = self.session.declare_subscriber(key, self._decoder(key, topic.schema, q._put, None))
         self._zenoh_objects.append(sub)
         return q
 
-    def publisher(self, key: str) -> Publisher:
-        return Publisher(self, key)
+    def watch_alive(self, scope: str, services: tuple[str, ...], heartbeat_timeout_s: float = 2.5) -> AliveWatch:
+        """Follow ``services`` in ``scope``: their liveliness tokens (a process that dies loses its token at once)
+        and their Health heartbeats (a stopped or hung one goes quiet)."""
+        watch = AliveWatch(scope, services, heartbeat_timeout_s)
+        self._zenoh_objects.append(self.session.liveliness().declare_subscriber(
+            f"{graph.ROOT}/{keys.check_segment(scope)}/alive/*", watch._on_sample,
+            history=True))
+        self.subscribe(graph.HEALTH, watch._on_health, scope=scope, service=graph.ANY)
+        return watch
+
+    def publisher(self, topic: graph.Topic[T], **key_values: str) -> Publisher[T]:
+        return Publisher(self, topic, topic.key_for(**key_values))
+
+    def put(self, topic: graph.Topic[T], msg: T, **key_values: str) -> None:
+        """Publish one message without a declared publisher (keys that change per call, e.g. a parameter set
+        to whichever service the operator picked); same schema check and QoS as :class:`Publisher`."""
+        if type(msg) is not topic.schema:
+            raise TypeError(f"{topic.name} carries {topic.schema.__name__}, not {type(msg).__name__}")
+        self.session.put(topic.key_for(**key_values), encode(msg), **topic.qos.publisher_options())
 
     # ------------------------------------------------------------------ parameters
     @property
@@ -215,7 +301,7 @@ class Service:
 
     def publish_params(self) -> None:
         if self._params is not None:
-            self._params_pub.put(encode(self._param_state()))
+            self._params_pub.put(self._param_state())
 
     def apply_params(self, changes: dict[str, Any], request_id: str = "") -> ParamUpdateResult:
         """Validate and apply a change (all-or-nothing); publish the result and the new state."""
@@ -236,7 +322,7 @@ class Service:
                 cb(new)
             res = ParamUpdateResult(stamp_s=now, sample_time_s=now, id=request_id, accepted=True,
                                     values=as_dict(new))
-        self._params_result_pub.put(encode(res))
+        self._params_result_pub.put(res)
         self.publish_params()
         return res
 
@@ -251,7 +337,7 @@ class Service:
         msg = Health(stamp_s=now, sample_time_s=now, service=self.name, scope=self.scope, pid=os.getpid(),
                      uptime_s=now - self.started_s, status=self.status, detail=self.detail,
                      counters=dict(self.counters))
-        self._health_pub.put(encode(msg))
+        self._health_pub.put(msg)
 
     # ------------------------------------------------------------------ loop
     @property
@@ -280,6 +366,7 @@ class Service:
             self.status = "ok"
         self.publish_params()
         self.publish_health()
+        sd_notify("READY=1")
         period = 1.0 / rate_hz
         next_t = time.monotonic()
         next_hb = next_t + self.HEARTBEAT_PERIOD_S
@@ -299,6 +386,7 @@ class Service:
                 mono = time.monotonic()
                 if mono >= next_hb:
                     self.publish_health()
+                    sd_notify("WATCHDOG=1")  # systemd's WatchdogSec: the loop is alive
                     next_hb += self.HEARTBEAT_PERIOD_S
                     if next_hb < mono:
                         next_hb = mono + self.HEARTBEAT_PERIOD_S

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import socket
@@ -13,23 +14,17 @@ from pathlib import Path
 
 import pytest
 
+from deckland import speedups
+
+# the tests in this process import the pure cores, whatever a test calling `deckland envelope`'s main() would pick
+# (compiled cores are tested in a subprocess: tests/test_speedups.py)
+speedups.pure()
+
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _find_shared_ref() -> Path:
-    """The read-only reference folder (`shared/` with `rtklib/` and `reference/`) beside the checkout, or beside one
-    of its parent folders; DECKLAND_SHARED_REF overrides. Tests that need it skip with a reason when absent."""
-    if os.environ.get("DECKLAND_SHARED_REF"):
-        return Path(os.environ["DECKLAND_SHARED_REF"])
-    for parent in REPO.parents:
-        cand = parent / "shared"
-        if (cand / "rtklib").is_dir() or (cand / "reference").is_dir():
-            return cand
-    return REPO.parent / "shared"
-
-
-#: reference material beside the checkout (read-only)
-SHARED_REF = _find_shared_ref()
+#: reference data inside the project (RTKLIB logs and outputs, ArduPilot SITL responses): see tests/data/README.md
+DATA = REPO / "tests" / "data"
 
 
 def free_port() -> int:
@@ -127,3 +122,19 @@ def procs() -> Iterator[Procs]:
         yield ps
     finally:
         ps.stop_all()
+
+
+def run_sil_headless(args: list[str], report: Path, log_dir: Path, timeout_s: float) -> tuple[int, dict, str]:
+    """``deckland sil --headless --free-ports ... --until-landed`` to its own end (Ctrl-C and a failure if it does
+    not end by ``timeout_s`` + 60 s): its exit code, its report.json and its output."""
+    cmd = [sys.executable, "-m", "deckland", "sil", "--headless", "--free-ports", "--until-landed", "--timeout",
+           str(timeout_s), "--report", str(report), "--log-dir", str(log_dir), "--quiet", *args]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        out, _ = p.communicate(timeout=timeout_s + 60)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGINT)
+        out, _ = p.communicate(timeout=30)
+        pytest.fail(f"deckland sil did not exit by itself:\n{out[-4000:]}")
+    assert report.exists(), f"no report written:\n{out[-4000:]}"
+    return p.returncode, json.loads(report.read_text()), out

@@ -107,9 +107,16 @@ def test_first_order_filter_matches_continuous_step_response_at_any_dt(dt):
         assert abs(euler_first - (1.0 - math.exp(-dt / T))) > 0.01
 
 
+def test_default_wave_filter_is_slower_than_the_thesis_and_thesis_2019_keeps_its_own():
+    from deckland.envelope import load_profile
+
+    assert EstimatorParams().filter_time_constant_s == pytest.approx(8.0)
+    assert load_profile("thesis-2019")["estimator"]["filter_time_constant_s"] == pytest.approx(2.63)
+
+
 def test_first_order_filter_cutoff_is_038_radps():
     # |H(j w)| = 1/sqrt(2) at w = 1/T: 0.38 rad/s for T = 2.63 s (the thesis's "0.38 Hz" is a unit slip)
-    T = EstimatorParams().filter_time_constant_s
+    T = 2.63  # the thesis's (thesis-2019 pins it; deckland's default is 8 s since issue 13, see the next test)
     assert abs(1.0 / T - 0.38) < 0.005
     # response to a sinusoid at 1/T, run to steady state with the exact discretisation
     w, dt = 1.0 / T, 0.05
@@ -343,3 +350,50 @@ def test_on_the_simulators_ship_in_irregular_seas(sea_state):
         print(f"sea state {sea_state}: heave sigma {sigma:.2f} m, forecast {k * 0.25:.0f} s: rms {rms_fc:.3f} m "
               f"(hold-last {rms_hold:.3f} m)")
         assert rms_fc < max_sigma * sigma and rms_fc < max_hold * rms_hold
+
+
+# ---------------------------------------------------------------- AR heave forecast (forecast_model "ar")
+def _two_wave_down(t: float) -> float:
+    return -5.0 - 0.8 * math.sin(2 * math.pi * t / 9.0) - 0.5 * math.sin(2 * math.pi * t / 6.3 + 1.0)
+
+
+def test_ar_forecaster_predicts_a_sum_of_sinusoids_seconds_ahead_with_a_band():
+    from deckland.services.estimator.forecast import ArHeaveForecaster
+
+    ar = ArHeaveForecaster(rate_hz=2.0, order=16, window_s=120.0, min_window_s=20.0, refit_s=2.0)
+    t = 0.0
+    while t < 90.0:
+        ar.add(t, _two_wave_down(t))
+        t = round(t + 0.1, 6)
+    out = ar.forecast(t, 0.25, 33)
+    assert out is not None and ar.fits > 0
+    downs, sigmas = out
+    errs = [abs(d - _two_wave_down(t + 0.25 * k)) for k, d in enumerate(downs)]
+    assert max(errs) < 0.1  # 8 s ahead on a noiseless two-component sea
+    assert all(b >= a - 1e-12 for a, b in zip(sigmas[1:], sigmas[2:], strict=False))  # the band grows
+
+
+def test_ar_forecast_beats_the_oscillator_four_seconds_ahead_and_publishes_sigma():
+    """Two estimators on the same noisy two-component heave: the AR model's 4 s forecast error is well below the
+    oscillator's free response; DeckState.forecast_sigma_m is published with it (empty for the oscillator)."""
+    import random
+
+    rnd = random.Random(3)
+    ests = {m: PlatformEstimator(EstimatorParams(forecast_model=m)) for m in ("oscillator", "ar")}
+    errs: dict[str, list[float]] = {m: [] for m in ests}
+    t0 = 1_000_000.0
+    for k in range(1500):  # 150 s at 10 Hz
+        t = t0 + 0.1 * k
+        noisy = _two_wave_down(t - t0) + rnd.gauss(0.0, 0.02)
+        sol = RtkSolution(stamp_s=t, sample_time_s=t, rover="platform", fix="fix", quality=1, num_sats=12,
+                          lat_deg=63.0, lon_deg=10.0, height_m=5.0, north_m=0.0, east_m=0.0, down_m=noisy,
+                          has_velocity=False, sd_north_m=0.02, sd_east_m=0.02, sd_down_m=0.02, age_s=0.5,
+                          ratio=10.0, source_format="llh")
+        for m, e in ests.items():
+            e.update(sol)
+            if k >= 600 and k % 10 == 0:
+                st = e.step(t)
+                errs[m].append(abs(st.forecast_down_m[16] - _two_wave_down(t - t0 + 4.0)))
+                assert bool(st.forecast_sigma_m) == (m == "ar")
+    rms = {m: math.sqrt(sum(x * x for x in v) / len(v)) for m, v in errs.items()}
+    assert rms["ar"] < 0.5 * rms["oscillator"], rms

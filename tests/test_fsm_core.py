@@ -45,12 +45,19 @@ class World:
         self.sent: list = []
         self.deck_ok = self.vehicle_ok = self.status_ok = True
         self.fix = "fix"
+        self.peers: dict[str, bool] | None = None  # liveliness of the controller and the gateway (None: unwatched)
         self.contact_vd: float | None = None
         self.status_period_s = 0.0  # > 0: the status refreshes only this often (lags the command results)
         self.ignore_mode = False  # the autopilot accepts set_mode but stays in its mode
         self._status = None
         self.report_landed_state = True  # False: the autopilot never reports on_ground (contact by height only)
+        #: > 0: ArduCopter's land detector: on_ground only after resting this long, disarm refused before
+        self.land_detect_s: float = 0.0
+        self._on_deck_since: float | None = None
         self.odometry = False  # publish AutopilotOdometry (its local NED origin is 3 m below the RTK origin)
+        #: True: a reference over the filtered deck is flown over the mean deck (as the controller does); False: every
+        #: reference is flown over the raw deck (the older tests' simplification)
+        self.filtered_is_mean = False
 
     def deck_down(self, t: float) -> float:
         return self.deck_mean_down - self.amp * math.sin(self.w * (t - 1_000_000.0))
@@ -75,7 +82,7 @@ class World:
                           sd_east_m=0.01, sd_down_m=0.02, age_s=0.5, ratio=10.0, source_format="llh")
         st = AutopilotStatus(stamp_s=t, sample_time_s=t, connected=True, mode=self.mode, custom_mode=4,
                              armed=self.armed, system_status=4,
-                             landed_state=("on_ground" if self.on_deck else "in_air") if self.report_landed_state
+                             landed_state=("on_ground" if self.landed() else "in_air") if self.report_landed_state
                              else "undefined")
         if self.status_period_s > 0:
             if self._status is None or t - self._status.stamp_s >= self.status_period_s - 1e-9:
@@ -89,7 +96,13 @@ class World:
                          odometry=odo, odometry_recv_s=t,
                          vehicle_recv_s=t if self.vehicle_ok else t - 100, status=st,
                          status_recv_s=t if self.status_ok else t - 100, commands=commands or [],
-                         autopilot_results=results)
+                         autopilot_results=results, peers_alive=self.peers)
+
+    def landed(self) -> bool:
+        """What the autopilot's land detector says (instantly on the deck unless land_detect_s > 0)."""
+        if not self.on_deck:
+            return False
+        return self._on_deck_since is None or self.t - self._on_deck_since >= self.land_detect_s - 1e-9
 
     def autopilot(self, cmds) -> None:
         for c in cmds:
@@ -106,7 +119,7 @@ class World:
                     ok = self.armed and (self.mode == "GUIDED" or self.ignore_mode)
                     self.takeoff_alt = c.altitude_m if ok else 0.0
                 elif c.action == "disarm":
-                    ok = self.on_deck
+                    ok = self.landed()
                     self.armed = self.armed and not ok
                 elif c.action == "force_disarm":
                     self.armed = False
@@ -120,7 +133,9 @@ class World:
         if not self.armed:
             target = self.veh_down
         elif fsm_state.engaged:
-            target = self.deck_down(self.t) - fsm_state.height_ref_m
+            tracked = self.deck_mean_down if (self.filtered_is_mean and fsm_state.use_filtered_deck) \
+                else self.deck_down(self.t)
+            target = tracked - fsm_state.height_ref_m
         elif self.takeoff_alt > 0:
             target = self.home_down - self.takeoff_alt
         else:
@@ -134,6 +149,7 @@ class World:
         if self.veh_down >= deck:
             if not self.on_deck:
                 self.contact_vd = self.veh_vd - self.deck_vd(self.t)
+                self._on_deck_since = self.t if self.land_detect_s > 0 else None
             self.veh_down, self.on_deck = deck, True
             self.veh_vd = self.deck_vd(self.t)
         elif deck - self.veh_down > 0.05:
@@ -205,7 +221,8 @@ def in_state(s: State):
 
 
 def test_happy_path_idle_to_landed_on_a_heaving_deck():
-    r = Run(heave_amp_m=0.8, heave_period_s=8.0)
+    # a 0.6 m/s push (3.3 s from 2 m): the default 0.4 m/s push (5 s) finds no window on this regular 8 s heave
+    r = Run(FsmParams(touchdown_descent_mps=0.6), heave_amp_m=0.8, heave_period_s=8.0)
     assert r.state() == State.IDLE and not r.out.state.engaged
     r.to_hover()
     assert [c.action for c in r.w.sent[:3]] == ["set_mode", "arm", "takeoff"]
@@ -238,7 +255,7 @@ def test_happy_path_idle_to_landed_on_a_heaving_deck():
 def test_the_push_is_gentle_on_a_calm_deck():
     """On a still deck the push uses touchdown_descent_calm_mps (the heaving deck above: touchdown_descent_mps),
     longer than the 6 s forecast: the predictive policy takes the calm deck as still after the forecast's end."""
-    r = Run(heave_amp_m=0.0)
+    r = Run(FsmParams(touchdown_descent_mps=0.6, touchdown_descent_calm_mps=0.3), heave_amp_m=0.0)
     r.to_hover()
     r.send("land")
     r.until(in_state(State.LANDED), 150, "LANDED")
@@ -578,6 +595,73 @@ def test_hold_during_touchdown_aborts():
     assert r.state() == State.ABORT and not r.fsm.land_requested and "land flag off" in r.fsm.reason
 
 
+def test_touchdown_waits_for_the_autopilots_land_detector_then_disarms_plainly():
+    """ArduCopter: on_ground 1.5 s after resting on the deck (its detector: 1 s at minimum throttle), a plain disarm
+    refused before. The FSM detects contact by RTK, keeps pushing, disarms once on_ground: no force-disarm."""
+    r = Run(FsmParams(landed_confirm_s=0.3))
+    r.w.land_detect_s = 1.5
+    r.to_hover()
+    r.send("land")
+    r.until(lambda r: r.fsm._contact_s is not None, 120, "contact")
+    t_contact = r.w.t
+    assert "waiting for the autopilot's land detector" in r.fsm.reason
+    r.until(in_state(State.LANDED), 10, "LANDED")
+    actions = [c.action for c in r.w.sent]
+    assert "force_disarm" not in actions and actions[-1] == "disarm" and not r.w.armed
+    disarm_t = next(c.stamp_s for c in reversed(r.w.sent) if c.action == "disarm")
+    assert disarm_t - t_contact >= 1.0, "no disarm before the autopilot reported on_ground"
+    assert r.out.state.height_ref_m >= -0.5 - 1e-9, "the push stops at the floor below the deck"
+
+
+def test_after_contact_the_push_is_at_least_contact_push_mps():
+    """A gentle 0.4 m/s push; once on the deck the FSM pushes at 0.6 m/s (what got ArduCopter SITL's land detector
+    to fire), and with contact_push_mps 0 at the push's own rate."""
+    for floor, want in ((0.6, 0.6), (0.0, 0.4)):
+        r = Run(FsmParams(landed_confirm_s=0.3, touchdown_descent_mps=0.4, touchdown_descent_calm_mps=0.4,
+                          contact_push_mps=floor))
+        r.w.land_detect_s = 1.5
+        r.to_hover()
+        r.send("land")
+        r.until(lambda r: r.state() == State.TOUCHDOWN and r.fsm._contact_s is None, 120, "the push")
+        r.run(0.1)
+        assert r.out.state.descent_rate_mps == pytest.approx(0.4)
+        r.until(lambda r: r.fsm._contact_s is not None, 60, "contact")
+        r.run(0.1)
+        assert r.state() == State.TOUCHDOWN and r.out.state.descent_rate_mps == pytest.approx(want), floor
+
+
+def test_force_disarm_is_the_last_resort_when_the_land_detector_stays_silent():
+    p = FsmParams()
+    r = Run(p)
+    r.w.report_landed_state = False
+    r.w.refuse.add("disarm")
+    r.to_hover()
+    r.send("land")
+    r.until(lambda r: r.fsm._contact_s is not None, 120, "contact")
+    t_contact = r.w.t
+    r.until(lambda r: any(c.action == "force_disarm" for c in r.w.sent), 10, "force_disarm")
+    assert r.w.t - t_contact >= p.land_detect_timeout_s - 0.05
+    assert "last resort" in r.fsm.reason and "disarm" not in [c.action for c in r.w.sent][-3:-1]
+    r.until(in_state(State.LANDED), 5, "LANDED")
+
+
+def test_no_force_disarm_when_the_vehicle_is_clear_of_the_deck():
+    """A contact guess, then RTK puts the vehicle well above the deck before on_ground: not landed, the push goes
+    on, no disarm of any kind."""
+    r = Run()
+    r.w.report_landed_state = False
+    r.to_hover()
+    r.send("land")
+    r.until(lambda r: r.fsm._contact_s is not None, 120, "contact")
+    r.w.veh_down -= 1.0  # the deck fell away / a bounce: 1 m above it
+    r.w.on_deck = False
+    r.w.tau = 1e9  # and it stays there
+    r.tick()
+    assert r.fsm._contact_s is None and "contact lost" in r.fsm.reason and r.state() == State.TOUCHDOWN
+    r.run(5.0)
+    assert not any(c.action in ("disarm", "force_disarm") for c in r.w.sent)
+
+
 def test_contact_detected_by_height_when_the_autopilot_does_not_report_it():
     r = Run()
     r.w.report_landed_state = False
@@ -722,7 +806,7 @@ def test_autopilot_not_guided_is_failsafe():
     r.until(in_state(State.HOVER), r.p.failsafe_recover_s + 1, "HOVER")
 
 
-def test_touchdown_data_loss_aborts_and_climbs():
+def test_touchdown_data_loss_is_failsafe_climbs_and_needs_a_new_land():
     p = FsmParams(touchdown_descent_mps=0.2, final_hold_s=0.5, permission_policy="thesis")
     r = Run(p)
     r.to_hover()
@@ -732,11 +816,29 @@ def test_touchdown_data_loss_aborts_and_climbs():
     h0 = r.w.height()
     r.w.deck_ok = False
     r.tick()
-    assert r.state() == State.ABORT and "data lost" in r.fsm.reason
-    assert r.out.state.height_ref_m >= p.small_cylinder_top_m and not r.out.state.touchdown
+    assert r.state() == State.FAILSAFE and "data lost" in r.fsm.reason and not r.fsm.land_requested
+    assert not r.out.state.touchdown and r.out.state.descent_rate_mps <= 0
     r.run(6.0)
     assert r.w.height() > h0 + 1.5
-    assert all(m.height_ref_m >= p.small_cylinder_top_m - 1e-9 for m in r.msgs[-100:])
+    refs = [m.height_ref_m for m in r.msgs if m.state == "FAILSAFE"]
+    assert all(b >= a - 1e-9 for a, b in zip(refs, refs[1:], strict=False)) and refs[-1] >= p.small_cylinder_top_m
+    r.w.deck_ok = True  # the data back: HOVER, and no descent without a new land command
+    r.until(in_state(State.HOVER), p.failsafe_recover_s + 1, "HOVER")
+    r.run(3.0)
+    assert r.state() == State.HOVER
+
+
+def test_fsm_restarted_low_in_flight_holds_in_failsafe():
+    """A restarted FSM starts in IDLE; armed and in the air by the autopilot's landed state, even below the
+    takeoff handover height (a restart during TOUCHDOWN), it is FAILSAFE at once: never IDLE over the sea."""
+    r = Run()
+    r.to_hover()
+    r.w.veh_down = r.w.deck_mean_down - 1.0  # 1 m above the deck
+    fresh = LandingFsm(r.p)
+    r.fsm = fresh
+    r.tick()
+    r.tick()
+    assert r.state() == State.FAILSAFE and "restarted" in r.fsm.reason
 
 
 def test_disarmed_in_flight_goes_idle():
@@ -812,3 +914,209 @@ def test_bad_params_are_refused_with_a_message():
         update(FsmParams(), {"max_retries": -1})
     with pytest.raises(ValueError):
         FsmParams(small_cylinder_bottom_m=5.0)
+
+
+# ---------------------------------------------------------------------------------------------- liveliness
+@pytest.mark.parametrize("peer", ["controller", "mavlink-gateway"])
+@pytest.mark.parametrize("during", [State.HOVER, State.DESCENT, State.FINAL, State.TOUCHDOWN])
+def test_a_dead_controller_or_gateway_is_failsafe_and_needs_a_new_land(peer, during):
+    p = FsmParams(touchdown_descent_mps=0.2, final_hold_s=0.5, permission_policy="thesis")
+    r = Run(p)
+    r.w.peers = {"controller": True, "mavlink-gateway": True}
+    r.to_hover()
+    if during != State.HOVER:
+        r.send("land")
+        r.until(in_state(during), 90, during.value)
+    r.w.peers = {**r.w.peers, peer: False}
+    r.tick()
+    assert r.state() == State.FAILSAFE and f"{peer} not alive" in r.fsm.reason and not r.fsm.land_requested
+    r.run(5.0)
+    msgs = [m for m in r.msgs if m.state == "FAILSAFE"]
+    refs = [m.height_ref_m for m in msgs]
+    assert all(b >= a - 1e-9 for a, b in zip(refs, refs[1:], strict=False)) and all(m.descent_rate_mps <= 0 for m in msgs)
+    assert refs[-1] >= p.small_cylinder_top_m - 1e-9  # from a low TOUCHDOWN: climbs to the small cylinder's top
+    r.send("land")
+    r.tick()
+    assert not r.results[-1].accepted
+    r.w.peers = {**r.w.peers, peer: True}
+    r.until(in_state(State.HOVER), p.failsafe_recover_s + 1, "HOVER once both are back")
+    r.run(2.0)
+    assert r.state() == State.HOVER and not r.fsm.land_requested  # the landing resumes only on a new command
+    r.send("land")
+    r.until(in_state(State.DESCENT), 2, "DESCENT on the new land command")
+
+
+def test_takeoff_refused_without_the_controller():
+    r = Run()
+    r.w.peers = {"controller": False, "mavlink-gateway": True}
+    r.send("takeoff")
+    r.tick()
+    assert not r.results[-1].accepted and "controller not alive" in r.results[-1].reason
+
+
+# ---------------------------------------------------------------------------------------------- rough seas, wind
+
+
+def test_touchdown_goes_back_to_final_when_the_quiescent_window_closes():
+    """A push permitted into a quiet heave; the sea turns violent above the commit height: the window closes and
+    the FSM goes back up to the FINAL hold (a retry), never pushing on into a deck rising at 2.5 m/s."""
+    r = Run(heave_amp_m=0.3, heave_period_s=8.0)
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.TOUCHDOWN), 120, "TOUCHDOWN")
+    assert "quiescent" in r.fsm.reason
+    r.run(0.1)
+    assert r.w.height() > r.p.touchdown_commit_height_m
+    r.w.amp, r.w.w = 2.0, 2 * math.pi / 5.0
+    r.until(in_state(State.FINAL), 5, "back to FINAL")
+    tr = r.fsm.transitions[-1]
+    assert tr.from_state == State.TOUCHDOWN and "window closed" in tr.reason and r.fsm.retries == 1
+
+
+def test_window_go_around_off_keeps_the_old_touchdown():
+    r = Run(FsmParams(touchdown_window_go_around=False), heave_amp_m=0.3, heave_period_s=8.0)
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.TOUCHDOWN), 120, "TOUCHDOWN")
+    r.run(0.1)
+    r.w.amp, r.w.w = 2.0, 2 * math.pi / 5.0
+    r.run(1.5)
+    assert all(t.from_state != State.TOUCHDOWN or t.to_state == State.LANDED for t in r.fsm.transitions)
+
+
+def test_rough_hold_height_lowers_the_final_hold_over_a_rough_deck_only():
+    from deckland.shared.messages import DeckState as Ds
+
+    def deck(sigma: float) -> Ds:
+        return Ds(stamp_s=0.0, sample_time_s=0.0, valid=True, north_m=0.0, east_m=0.0, down_m=0.0, vn_mps=0.0,
+                  ve_mps=0.0, vd_mps=0.0, down_filtered_m=0.0, mean_down_m=0.0, heave_up_m=0.0,
+                  heave_sigma_m=sigma, heading_rad=0.0, speed_mps=0.0)
+
+    p = FsmParams(rough_hold_height_m=1.2)
+    f = LandingFsm(p)
+    assert f.final_hold_height_m(deck(0.0)) == pytest.approx(p.small_cylinder_bottom_m)
+    assert f.final_hold_height_m(deck(1.0)) == pytest.approx(1.2)
+    mid = 0.5 * (p.calm_heave_sigma_m + p.rough_heave_sigma_m)
+    assert f.final_hold_height_m(deck(mid)) == pytest.approx(0.5 * (p.small_cylinder_bottom_m + 1.2))
+    assert LandingFsm(FsmParams()).final_hold_height_m(deck(1.0)) == pytest.approx(2.0)  # default: off
+    assert LandingFsm(FsmParams(rough_hold_height_m=1.2, permission_policy="thesis")).final_hold_height_m(
+        deck(1.0)) == pytest.approx(2.0)
+
+
+def test_mean_hold_over_a_rough_deck_holds_clear_of_the_heave_then_lands():
+    """mean_hold: over a deck heaving 1.4 m (sigma 1 m) FINAL holds 3.5 sigma + 0.5 m = 4 m above the filtered deck,
+    not 2 m above the raw one: the heave never comes within 2 m of the vehicle (tracking it, a vehicle that cannot
+    follow it is where the hard landings were); the push then descends from there at a fixed rate, follows the deck
+    over the last 1.5 m and lands softly."""
+    r = Run(FsmParams(), heave_amp_m=1.4, heave_period_s=10.0)
+    r.w.filtered_is_mean = True
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.FINAL), 120, "FINAL")
+    assert r.fsm._hold_m == pytest.approx(3.5 * 1.4 / math.sqrt(2) + 0.5)
+    lowest = math.inf
+    while r.state() == State.FINAL:
+        assert r.out.state.use_filtered_deck
+        lowest = min(lowest, r.w.height())
+        r.tick()
+    assert r.state() == State.TOUCHDOWN and lowest > 2.0
+    td = []
+    while r.state() == State.TOUCHDOWN:
+        td.append(r.out.state)
+        r.tick()
+    assert r.state() == State.LANDED, r.path()
+    # a fixed-rate descent over the filtered deck, then (within mean_push_sync_height_m) the deck followed
+    assert td[0].use_filtered_deck and not td[0].touchdown and td[0].descent_rate_mps == pytest.approx(0.5)
+    assert td[-1].touchdown and td[-1].descent_rate_mps == pytest.approx(r.p.mean_push_closing_mps)
+    assert r.w.contact_vd is not None and r.w.contact_vd < 0.6
+
+
+def test_mean_hold_only_over_a_rough_deck_and_never_for_the_thesis_policy():
+    from deckland.shared.messages import DeckState as Ds
+
+    def deck(sigma: float) -> Ds:
+        return Ds(stamp_s=0.0, sample_time_s=0.0, valid=True, north_m=0.0, east_m=0.0, down_m=0.0, vn_mps=0.0,
+                  ve_mps=0.0, vd_mps=0.0, down_filtered_m=0.0, mean_down_m=0.0, heave_up_m=0.0,
+                  heave_sigma_m=sigma, heading_rad=0.0, speed_mps=0.0)
+
+    assert LandingFsm(FsmParams(mean_hold=False)).mean_hold_height_m(deck(1.0)) is None
+    assert LandingFsm(FsmParams(permission_policy="thesis")).mean_hold_height_m(deck(1.0)) is None
+    on = LandingFsm(FsmParams(mean_hold_sigma_m=0.4, mean_hold_clearance_sigmas=3.0, mean_hold_max_m=4.0))
+    assert on.mean_hold_height_m(deck(0.1)) is None  # calm: tracks the raw deck as before
+    assert on.mean_hold_height_m(deck(0.5)) == pytest.approx(2.0)  # never below the FINAL hold height
+    assert on.mean_hold_height_m(deck(5.0)) == pytest.approx(4.0)  # never above mean_hold_max_m
+    dflt = LandingFsm(FsmParams())
+    assert dflt.mean_hold_height_m(deck(0.6)) is None  # sea state 5: the raw-deck hold
+    assert dflt.mean_hold_height_m(deck(1.2)) == pytest.approx(3.5 * 1.2 + 0.5)  # sea state 6
+
+
+def test_an_attempt_that_cannot_land_gives_up_with_the_reason_after_attempt_timeout_s():
+    """A deck heaving too fast for any window (2 m, 5 s period) and FINAL's own timeout out of the way: 40 s after
+    the land command the FSM gives up (HOVER, land flag cleared, the reason), rather than holding until an outside
+    timeout. The thesis's policy has no such rule."""
+    r = Run(FsmParams(attempt_timeout_s=40.0, final_timeout_s=600.0), heave_amp_m=2.0, heave_period_s=5.0)
+    r.to_hover()
+    t_land = r.w.t
+    r.send("land")
+    r.until(lambda r: not r.fsm.land_requested and r.state() == State.HOVER, 60, "the give-up")
+    assert 40.0 <= r.w.t - t_land <= 41.0
+    assert r.fsm.reason.startswith("gave up: not landed 40 s after the land command"), r.fsm.reason
+    assert State.TOUCHDOWN not in [t.to_state for t in r.fsm.transitions]
+    th = Run(FsmParams(permission_policy="thesis", attempt_timeout_s=40.0, final_timeout_s=600.0, final_hold_s=0.0,
+                       thesis_max_rise_m=0.0), heave_amp_m=2.0, heave_period_s=5.0)
+    th.to_hover()
+    th.send("land")
+    th.run(60.0)
+    assert th.fsm.land_requested and th.state() == State.FINAL
+
+
+def _leaning_run(params: FsmParams, lean_deg: float, drift_mps: float, angle_max_deg: float | None) -> Run:
+    """HOVER with a land command, then the vehicle leans ``lean_deg`` and drifts off at ``drift_mps``."""
+    import msgspec
+    from deckland.shared.messages import AutopilotParams
+
+    r = Run(params)
+    r.w.odometry = True
+    r.to_hover()
+    base = r.w.inputs
+
+    def inputs(commands=None):
+        inp = base(commands)
+        if getattr(r, "leaning", False):
+            inp.odometry = msgspec.structs.replace(inp.odometry, roll_rad=math.radians(lean_deg))
+        if angle_max_deg is not None:
+            inp.autopilot_params = AutopilotParams(stamp_s=r.w.t, sample_time_s=r.w.t, angle_max_deg=angle_max_deg)
+        return inp
+
+    r.w.inputs = inputs
+    r.send("land")
+    r.run(0.5)
+    r.leaning = True
+    for _ in range(int(12.0 / DT)):
+        r.w.error_m += drift_mps * DT
+        r.tick()
+    return r
+
+
+def test_wind_beyond_the_lean_limit_stops_the_landing_early_with_the_reason():
+    from deckland.services.fsm.core import WIND_LIMIT_REASON
+
+    r = _leaning_run(FsmParams(), lean_deg=29.0, drift_mps=0.5, angle_max_deg=30.0)
+    assert r.fsm.wind_limited and not r.fsm.land_requested
+    assert r.out.state.reason.startswith(WIND_LIMIT_REASON) and "ANGLE_MAX 30" in r.out.state.reason
+    assert r.state() == State.HOVER  # (the drift out of the large cylinder went around once first)
+    r.send("land")
+    r.tick()
+    res = [x for x in r.results if x.command == "land"][-1]
+    assert not res.accepted and res.reason.startswith(WIND_LIMIT_REASON)
+
+
+def test_wind_check_needs_the_lean_limit_and_a_growing_error():
+    # a larger ANGLE_MAX: 29 deg is not the limit
+    assert not _leaning_run(FsmParams(), 29.0, 0.5, angle_max_deg=45.0).fsm.wind_limited
+    # at the limit but closing in (the error shrinks): not refused
+    assert not _leaning_run(FsmParams(), 29.0, -0.2, angle_max_deg=30.0).fsm.wind_limited
+    # off: the old behaviour
+    assert not _leaning_run(FsmParams(wind_limit_check=False), 29.0, 0.5, angle_max_deg=30.0).fsm.wind_limited
+    # ANGLE_MAX not read yet: lean_limit_default_deg (30)
+    assert _leaning_run(FsmParams(), 29.0, 0.5, angle_max_deg=None).fsm.wind_limited

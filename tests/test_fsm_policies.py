@@ -7,9 +7,17 @@ from __future__ import annotations
 import math
 
 import pytest
-from deckland.services.fsm.params import FsmParams
+from deckland.services.fsm.params import FsmParams as _FsmParams
 from deckland.services.fsm.policies import PredictivePermission, ThesisPermission, make_policy
 from deckland.shared.messages import DECK_FORECAST_LEN, DECK_FORECAST_STEP_S, DeckState
+
+#: the push these tests were written for (before issue 13 slowed it to 0.4 m/s and widened the window's tolerance):
+#: their pushes and windows are timed on it
+PUSH_BEFORE_13 = {"touchdown_descent_mps": 0.6, "touchdown_descent_calm_mps": 0.3, "touchdown_window_tolerance": 1.3}
+
+
+def FsmParams(**kw: object) -> _FsmParams:  # noqa: N802 - stands in for the class
+    return _FsmParams(**{**PUSH_BEFORE_13, **kw})  # type: ignore[arg-type]
 
 T0 = 2_000_000.0
 
@@ -247,8 +255,9 @@ def test_response_model_permits_only_pushes_a_lagging_vehicle_flies_softly():
         def down(t: float, amp: float = amp, w: float = w) -> float:
             return -amp * math.sin(w * (t - T0))
 
-        new = FsmParams(forecast_error_growth_1ps=0.0, vehicle_response_model=True)
-        old = FsmParams(vehicle_response_model=False)
+        # the response model alone (these heaves exceed the quiescent limits: quiescent_window tested below)
+        new = FsmParams(forecast_error_growth_1ps=0.0, vehicle_response_model=True, quiescent_window=False)
+        old = FsmParams(vehicle_response_model=False, quiescent_window=False)
         n_old = n_new = 0
         for k in range(int(2 * period / 0.1)):  # two periods
             t = T0 + 0.1 * k
@@ -295,3 +304,93 @@ def test_kinematic_model_permits_a_gentle_push_longer_than_the_forecast_on_a_cal
     # a heaving deck is not extrapolated: the fast push must touch down inside the forecast
     slow = FsmParams(vehicle_response_model=False, touchdown_descent_mps=0.2, touchdown_descent_calm_mps=0.2)
     assert not PredictivePermission(slow).step(deck_at(T0, heave_down), T0)
+
+
+# ---------------------------------------------------------------- quiescent-period landing (quiescent_window)
+def test_quiescent_window_refuses_a_push_into_fast_heave_and_permits_a_quiet_one():
+    """The same kinematic push: over a slow heave (0.3 m, 10 s: rate <= 0.19 m/s) it is a quiescent window; over a
+    fast one (1.5 m, 6 s: rate up to 1.57 m/s > 1.0, accel 1.6 > 1.0 m/s^2) no moment of the push's span is, so
+    the quiescent rule refuses what the plain predictive rule alone permits."""
+    from deckland.services.fsm.policies import quiescent_window
+
+    p = FsmParams(vehicle_response_model=True, forecast_error_growth_1ps=0.0)
+    off = FsmParams(vehicle_response_model=True, forecast_error_growth_1ps=0.0, quiescent_window=False)
+    slow = deck_at(T0, lambda t: -0.3 * math.sin(2 * math.pi * (t - T0) / 10.0))
+    assert quiescent_window(p, slow, 0.2, 4.0)[0]
+    fast_down = lambda t: -1.5 * math.sin(2 * math.pi * (t - T0) / 6.0)  # noqa: E731
+    n_on = n_off = 0
+    for k in range(60):
+        t = T0 + 0.1 * k
+        deck = deck_at(t, fast_down)
+        v_deck = (fast_down(t + 1e-3) - fast_down(t - 1e-3)) / 2e-3
+        n_off += PredictivePermission(off).step(deck, t, height_m=2.0, vehicle_vd_mps=v_deck)
+        pol = PredictivePermission(p)
+        ok = pol.step(deck, t, height_m=2.0, vehicle_vd_mps=v_deck)
+        n_on += ok
+        if not ok and pol.detail.startswith("no quiescent window"):
+            assert "heave" in pol.detail
+    assert n_off > 0 and n_on == 0, (n_off, n_on)
+
+
+def test_quiescent_window_widens_with_the_forecast_band():
+    """A forecast whose heave rate is 0.8 m/s passes the 1.0 m/s limit with no band; a published sigma of 1 m
+    (x omega, 0.3 rad/s for a forecast without oscillation) pushes it over; quiescent_sigma_gain 0 ignores the band."""
+    import msgspec
+    from deckland.services.fsm.policies import quiescent_window
+
+    deck = deck_at(T0, lambda t: 0.8 * (t - T0))  # falling at 0.8 m/s: rate 0.8, no acceleration
+    p = FsmParams()
+    assert quiescent_window(p, deck, 0.0, 3.0)[0]
+    banded = msgspec.structs.replace(deck, forecast_sigma_m=[1.0] * DECK_FORECAST_LEN)
+    ok, why = quiescent_window(p, banded, 0.0, 3.0)
+    assert not ok and "heave rate" in why
+    assert quiescent_window(FsmParams(quiescent_sigma_gain=0.0), banded, 0.0, 3.0)[0]
+
+
+def test_window_open_uses_the_tolerance_and_the_rest_of_the_push():
+    """During the push the window closes only beyond the limit x touchdown_window_tolerance: a rate of 1.1 m/s
+    (above the 1.0 limit) keeps it open at tolerance 1.3, closes it at 1.0."""
+    deck = deck_at(T0, lambda t: 1.1 * (t - T0))
+    assert PredictivePermission(FsmParams()).window_open(deck, T0, 1.5, 0.6)[0]
+    ok, why = PredictivePermission(FsmParams(touchdown_window_tolerance=1.0)).window_open(deck, T0, 1.5, 0.6)
+    assert not ok and "heave rate" in why
+
+
+def test_mean_push_is_permitted_only_when_the_deck_comes_within_reach_near_a_crest():
+    """mean_push: the vehicle 4.5 m above the mean of a deck heaving 2 m with a 10 s period (heave rate up to
+    1.26 m/s) descends at 0.5 m/s (earth frame) until the deck is 1 m below it, then follows it closing at 0.5 m/s.
+    Permitted only where the rest of the push (2 s, + contact_margin_s) falls into the quiet stretch around a crest
+    (heave rate <= 1 m/s: within 1.45 s of it), never with the deck coming within reach on its fast rise."""
+    w = 2 * math.pi / 10.0
+
+    def down(t: float) -> float:
+        return -2.0 * math.sin(w * t)  # crest at t = 2.5 s (+10 k), rising fastest at t = 0
+
+    p = FsmParams(mean_push_sync_height_m=1.0, mean_push_closing_mps=0.5)
+    permitted = []
+    for k in range(100):
+        t = k * 0.1
+        pol = PredictivePermission(p)
+        deck = deck_at(T0 + t, lambda x: down(x - T0))
+        ok, why = pol.mean_push(deck, T0 + t, height_m=4.5 + down(t), vehicle_vd_mps=0.0, started=False)
+        if ok:
+            # the deck comes within reach inside the forecast (the contact may be past its end)
+            assert pol.contact_in_s is not None and pol.contact_in_s - 2.0 <= DECK_FORECAST_STEP_S * (DECK_FORECAST_LEN - 1)
+            permitted.append((t + pol.contact_in_s - 2.0) % 10.0)  # when the deck comes within reach
+        else:
+            assert "push at" in why
+    assert permitted, "never permitted"
+    assert all(abs(ts - 2.5) <= 1.5 for ts in permitted), permitted
+
+
+def test_mean_push_without_sync_checks_the_closing_speed_at_contact():
+    """mean_push_sync_height_m 0: the fixed-rate descent goes on to the contact; a deck rising 0.5 m/s into a
+    vehicle descending 0.5 m/s closes at 1.0 m/s > 0.9: refused; a still deck (0.5 m/s): permitted."""
+    p = FsmParams(mean_push_sync_height_m=0.0, max_closing_speed_mps=0.9)
+    rising = deck_at(T0, lambda t: -0.5 * (t - T0))
+    ok, why = PredictivePermission(p).mean_push(rising, T0, 2.0, 0.5, started=True)
+    assert not ok and "contact in" in why
+    still = deck_at(T0, lambda t: 0.0)
+    pol = PredictivePermission(p)
+    assert pol.mean_push(still, T0, 2.0, 0.5, started=True)[0]
+    assert pol.closing_mps == pytest.approx(0.5, abs=0.01) and pol.contact_in_s == pytest.approx(4.0, abs=0.1)

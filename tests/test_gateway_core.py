@@ -50,6 +50,8 @@ class Harness:
         self.v_recv = 0.0
         self.v_count = 0
         self.yaw: float | None = 0.3
+        self.down_m: float | None = -10.0  # 10 m above the EKF origin: above the climb-out height
+        self.controller_gone = False
 
     def command_velocity(self, v: VelocityCommand) -> None:
         self.v, self.v_recv, self.v_count = v, self.t, self.v_count + 1
@@ -57,7 +59,8 @@ class Harness:
     def step(self, events=(), commands=(), dt: float = 0.02):
         self.t += dt
         return self.core.step(Inputs(events=list(events), commands=list(commands), velocity=self.v,
-                                     velocity_recv_s=self.v_recv, velocity_count=self.v_count, yaw_rad=self.yaw),
+                                     velocity_recv_s=self.v_recv, velocity_count=self.v_count, yaw_rad=self.yaw,
+                                     down_m=self.down_m, controller_gone=self.controller_gone),
                               self.t)
 
     def connect(self, mode: int = ap.GUIDED, base_mode: int = ARMED, ack_intervals: bool = True):
@@ -281,7 +284,8 @@ def test_arm_retries_then_accepted():
 
 
 def test_no_ack_fails_after_three_tries():
-    h = _arm_connected(ack_timeout_s=1.0, command_tries=3)
+    # (the autopilot-parameter gate on takeoff is tested in test_gateway_ap_params.py)
+    h = _arm_connected(ack_timeout_s=1.0, command_tries=3, require_autopilot_params=False)
     outs = [h.step(commands=[cmd("takeoff", "t1", altitude_m=12.0)])]
     outs += h.run(3.5, heartbeat=hb(base_mode=DISARMED))
     sent = commands_sent(outs, 22)
@@ -414,6 +418,10 @@ class StubCopter:
         self.custom_mode, self.armed, self.refuse = 0, False, ""
         self.texts: list[tuple[int, str]] = []
         self.setpoints: list[tuple] = []
+        from deckland.services.sim.ardupilot_params import ParamStore
+        from deckland.services.sim.params import SimParams
+
+        self.ap_params = ParamStore(SimParams(guided_timeout_s=1.0))  # as deckland sets it; answers the gateway's PARAM_REQUEST_READs
 
     def arm(self, arm: bool, force: bool = False):
         if arm and self.refuse:
@@ -480,5 +488,134 @@ def test_lockstep_bridge_commands_and_forwarding():
     n = len(model.setpoints)
     for _ in range(50):  # commands stop: hold with the model's yaw
         t += 0.02
-        gw.step(t, velocity=v, velocity_recv_s=t - 2.0, velocity_count=10, yaw_rad=0.1)
+        gw.step(t, velocity=v, velocity_recv_s=t - 2.0, velocity_count=10, yaw_rad=0.1, down_m=-10.0)
     assert model.setpoints[n:] and model.setpoints[-1] == (1, 2503, 0.0, 0.0, 0.0, pytest.approx(0.1))
+
+
+# ---------------------------------------------------------------------------------------------- climb-out
+def test_controller_lost_low_climbs_to_the_safe_height_then_holds():
+    """The controller's commands stop 1 m above the deck: climb straight up at 1.5 m/s to 6 m, then hold."""
+    h = Harness(command_timeout_s=0.5, hold_duration_s=1.0, setpoint_rate_hz=20.0)
+    h.connect()
+    h.down_m = -1.0
+    h.command_velocity(vel(0.5, 0.0, 0.3))
+    h.run(0.4, heartbeat=hb())
+    climbs = []
+    for i in range(400):  # 8 s: the vehicle climbs as commanded
+        sps = setpoints([h.step([hb()] if i % 10 == 0 else [])])
+        for sp in sps:
+            if sp.hold:
+                climbs.append(sp)
+                assert (sp.vn_mps, sp.ve_mps) == (0.0, 0.0)
+        if h.core.climbing:
+            h.down_m -= 1.5 * 0.02
+    assert h.core.counters["failsafe_climbs"] == 1
+    assert any(sp.vd_mps == -1.5 for sp in climbs) and climbs[-1].vd_mps == 0.0
+    assert -h.down_m == pytest.approx(6.0, abs=0.1)
+    assert not h.core.climbing and "stale" in h.core.hold_reason
+
+
+def test_controller_gone_low_climbs_at_once_not_after_its_commands_go_stale():
+    """The controller's process dies 1 m above the deck (its liveliness token goes): the very next step climbs,
+    without flying the last descending command for command_timeout_s; a restarted controller takes over again."""
+    h = Harness(command_timeout_s=0.5, hold_duration_s=0.2, setpoint_rate_hz=50.0)
+    h.connect()
+    h.down_m = -1.0
+    h.command_velocity(vel(0.0, 0.0, 0.5))
+    h.run(0.2, heartbeat=hb(), refresh_velocity=True)
+    assert h.core.forwarding
+    h.controller_gone = True  # its last command is 0.02 s old: not stale
+    sps = setpoints([h.step([hb()])])
+    assert h.core.climbing and h.core.counters["failsafe_climbs"] == 1
+    assert sps and sps[-1].hold and sps[-1].vd_mps == -1.5 and "liveliness" in h.core.hold_reason
+    h.controller_gone = False  # restarted: fresh engaged commands are forwarded again once up and held
+    h.down_m = -7.0
+    sps = setpoints(h.run(1.0, heartbeat=hb(), refresh_velocity=True))
+    assert h.core.forwarding and not sps[-1].hold and sps[-1].vd_mps == 0.5
+
+
+def test_controller_disengaged_low_does_not_climb():
+    h = Harness(hold_duration_s=0.5)
+    h.connect()
+    h.down_m = -1.0
+    h.command_velocity(vel())
+    h.run(0.2, heartbeat=hb(), refresh_velocity=True)
+    h.command_velocity(vel(engaged=False))  # the FSM/controller decided (e.g. LAND mode next): no climb
+    sps = setpoints(h.run(0.2, heartbeat=hb(), refresh_velocity=True))
+    assert sps and all(s.vd_mps == 0.0 for s in sps) and not h.core.climbing
+
+
+def test_climb_out_unknown_height_climbs_and_zero_height_disables():
+    h = Harness(command_timeout_s=0.5)
+    h.down_m = None  # never a LOCAL_POSITION_NED
+    h.connect()
+    h.command_velocity(vel())
+    h.run(0.2, heartbeat=hb())
+    h.run(1.0, heartbeat=hb())
+    assert h.core.climbing  # no height known: climbing is the safe side
+    h2 = Harness(command_timeout_s=0.5, failsafe_safe_height_m=0.0)
+    h2.connect()
+    h2.down_m = -0.5
+    h2.command_velocity(vel())
+    h2.run(0.2, heartbeat=hb())
+    sps = setpoints(h2.run(1.0, heartbeat=hb()))
+    assert not h2.core.climbing and all(s.vd_mps == 0.0 for s in sps)
+
+
+def test_climb_out_stops_when_the_mode_leaves_guided():
+    h = Harness(command_timeout_s=0.5)
+    h.connect()
+    h.down_m = -1.0
+    h.command_velocity(vel())
+    h.run(0.2, heartbeat=hb())
+    h.run(1.0, heartbeat=hb())
+    assert h.core.climbing
+    h.run(0.5, heartbeat=hb(mode=ap.COPTER_MODE_NUMBERS["LAND"]))
+    assert not h.core.climbing and not h.core.holding
+
+
+# ---- force_disarm in flight: the ground station with the operator's confirmation, or the FSM low over home
+def _flying(alt_m: float, landed_state: int = 2) -> Harness:
+    from deckland.services.gateway.core import ExtendedSysStateIn, GlobalPositionIn
+
+    h = Harness()
+    h.connect(mode=ap.GUIDED, base_mode=ARMED)
+    h.step([ExtendedSysStateIn(1, 1, landed_state), GlobalPositionIn(1, 1, 50.0, 8.0, 100.0 + alt_m, alt_m)])
+    return h
+
+
+@pytest.mark.parametrize("source, confirmation", [("", ""), ("groundstation", ""), ("groundstation", "yes"),
+                                                  ("groundstation", "operator confirmed force_disarm other-id"),
+                                                  ("alice", "operator confirmed force_disarm kill"), ("fsm", "")])
+def test_force_disarm_in_flight_refused_and_counted(source, confirmation):
+    h = _flying(15.0)
+    out = h.step(commands=[cmd("force_disarm", "kill", source=source, confirmation=confirmation)])
+    assert not commands_sent([out], 400)
+    (r,) = out.results
+    assert not r.accepted and r.result == ap.MAV_RESULT_DENIED and "force_disarm" in r.reason
+    assert h.core.counters["force_disarm_refused"] == 1
+
+
+def test_force_disarm_in_flight_from_the_ground_station_with_confirmation():
+    from deckland.shared.messages import force_disarm_confirmation
+
+    h = _flying(15.0)
+    out = h.step(commands=[cmd("force_disarm", "kill", source="groundstation",
+                               confirmation=force_disarm_confirmation("kill"))])
+    (fd,) = commands_sent([out], 400)
+    assert fd.params[:2] == (0.0, 21196.0) and h.core.counters["force_disarm_refused"] == 0
+
+
+def test_force_disarm_from_the_fsm_only_low_over_home():
+    h = _flying(1.5, landed_state=4)  # at contact on a moving deck: the autopilot still says LANDING
+    out = h.step(commands=[cmd("force_disarm", "c", source="fsm")])
+    assert commands_sent([out], 400)
+    h = _flying(3.5, landed_state=0)  # no EXTENDED_SYS_STATE: the height decides
+    out = h.step(commands=[cmd("force_disarm", "c", source="fsm")])
+    assert not commands_sent([out], 400) and h.core.counters["force_disarm_refused"] == 1
+
+
+def test_force_disarm_on_the_ground_from_anyone():
+    h = _flying(0.1, landed_state=1)
+    out = h.step(commands=[cmd("force_disarm", "g")])
+    assert commands_sent([out], 400)

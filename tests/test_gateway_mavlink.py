@@ -336,19 +336,23 @@ def test_setpoints_only_in_guided_and_hold_when_stale(gateway, fake):
     wait_for(lambda: gateway.odometry and gateway.odometry[-1].north_m > 0.5, 5, what="the vehicle moving north")
     assert gateway.status[-1].forwarding
 
-    # the controller stops publishing -> stale -> zero-velocity hold with the vehicle's yaw, then silence
+    # the controller stops publishing -> stale; the vehicle is low (at the EKF origin's height): the gateway climbs
+    # straight up at 1.5 m/s to 6 m, then holds zero velocity with the vehicle's yaw, then goes silent
     gateway.stop_velocity()
     t_stop = time.monotonic()
-    wait_for(lambda: fake.vel == [0.0, 0.0, 0.0], 3, what="a zero-velocity hold setpoint")
-    t_hold = time.monotonic() - t_stop
-    assert t_hold < 1.0  # command_timeout_s 0.5 + loop
+    wait_for(lambda: fake.vel == [0.0, 0.0, -1.5], 3, what="a climb-out setpoint")
+    assert time.monotonic() - t_stop < 1.0  # command_timeout_s 0.5 + loop
+    wait_for(lambda: fake.vel == [0.0, 0.0, 0.0], 8, what="the zero-velocity hold at the safe height")
+    t_hold = time.monotonic()
+    assert -fake.pos[2] == pytest.approx(6.0, abs=0.3)
     time.sleep(2.0)
-    after = [m for t, _, m in fake.received if t > t_stop + 0.8 and m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
+    after = [m for t, _, m in fake.received if t > t_hold + 0.2 and m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
     assert after and all((m.vx, m.vy, m.vz) == (0.0, 0.0, 0.0) and m.yaw == pytest.approx(0.2) for m in after)
     last_t = max(t for t, _, m in fake.received if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED")
     assert time.monotonic() - last_t > 0.5  # hold_duration_s = 1: the hold ends
     st = gateway.status[-1]
     assert not st.forwarding and "stale" in st.hold_reason
+    assert any(h.counters.get("failsafe_climbs") == 1 for h in gateway.health)
 
 
 def test_garbage_bytes_counted_and_gateway_keeps_working(gateway, fake):

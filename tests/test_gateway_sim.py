@@ -33,7 +33,7 @@ def sim_and_gateway(procs, zenoh_router, zsession, tmp_path: Path):
     gw_log = (tmp_path / "gateway.log").open("w")
     sim = procs.deckland("run", "sim", "--vehicle", VEHICLE, "--connect", zenoh_router, "--mavlink-port", str(mav_port),
                    "--gnss-vehicle-port", str(free_port()), "--gnss-platform-port", str(free_port()),
-                   stdout=sim_log)
+                   "--param", "guided_timeout_s=1.0", stdout=sim_log)  # GUID_TIMEOUT as deckland sets it
     procs.deckland("run", "mavlink-gateway", "--vehicle", VEHICLE, "--connect", zenoh_router,
                    "--autopilot", f"tcp:127.0.0.1:{mav_port}", "--param", "hold_duration_s=3.0", stdout=gw_log)
     got: dict[str, list] = {"status": [], "odom": [], "results": []}
@@ -51,7 +51,7 @@ def sim_and_gateway(procs, zenoh_router, zsession, tmp_path: Path):
         if sim.poll() is not None:
             sim_log.flush()
             tail = (tmp_path / "sim.log").read_text().strip().splitlines()[-1:] or ["(no output)"]
-            pytest.skip(f"`deckland run sim` is not runnable yet (exit {sim.returncode}: {tail[0]})")
+            pytest.fail(f"`deckland run sim` exited {sim.returncode}: {tail[0]}")
         yield got, zsession
     finally:
         for s in subs:

@@ -12,6 +12,7 @@ import time
 import urllib.request
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Annotated
 
 import pytest
 
@@ -192,8 +193,8 @@ def test_disarm_needs_confirmation(browser, gs, zsession):
 
 
 class TunedParams(Params, kw_only=True):
-    kp_z: Float("1/s", 0.0, 10.0, "Altitude proportional gain") = 0.4
-    hover_height_m: Float("m", 4.0, 50.0, "Hover height above the deck") = 15.0
+    kp_z: Annotated[float, Float("1/s", 0.0, 10.0, "Altitude proportional gain")] = 0.4
+    hover_height_m: Annotated[float, Float("m", 4.0, 50.0, "Hover height above the deck")] = 15.0
 
 
 @pytest.fixture

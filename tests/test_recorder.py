@@ -31,7 +31,8 @@ from deckland.services.recorder.synthetic import (
 from deckland.services.recorder.writer import LogWriter
 from deckland.shared import keys
 from deckland.shared.codec import encode
-from deckland.shared.messages import FsmState, Health, OperatorCommand, schema_for_key
+from deckland.shared.graph import schema_for_key
+from deckland.shared.messages import FsmState, Health, OperatorCommand
 
 mcap_reader = pytest.importorskip("mcap.reader")
 from conftest import wait_for  # noqa: E402
@@ -463,3 +464,185 @@ def test_write_error_is_reported_on_health_and_the_recorder_keeps_running(procs,
     log = read_log(files[0])
     assert log.walk.has_footer  # closed cleanly on SIGINT
     assert sum(1 for m in log.messages if m.topic == "deckland/test/counter") > 30
+
+
+# ------------------------------------------------------------------------------------------ a really full disk
+
+#: every counter of a message received but not in the files (the recorder's ``lost`` is their sum)
+LOSS_COUNTERS = ("dropped_queue_full", "dropped_backlog_full", "lost_write_error", "lost_at_stop")
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 2 MB tmpfs (needs root); unmounted at teardown."""
+    d = tmp_path / "disk"
+    d.mkdir()
+    if os.geteuid() != 0:
+        pytest.skip("mounting a tmpfs needs root")
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(d)], capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs: {r.stderr.strip()}")
+    try:
+        yield d
+    finally:
+        if subprocess.run(["umount", str(d)], capture_output=True).returncode != 0:
+            subprocess.run(["umount", "-l", str(d)], capture_output=True)
+
+
+def _fill(path: Path) -> int:
+    """Write a ballast file until the file system says ENOSPC; returns its size."""
+    block = b"\xa5" * 65536
+    n = 0
+    with open(path, "wb", buffering=0) as fh:
+        while True:
+            try:
+                w = fh.write(block)
+            except OSError as exc:
+                assert exc.errno == 28, exc  # ENOSPC
+                return n
+            n += w or 0
+
+
+@pytest.mark.process
+def test_full_tmpfs_loses_only_counted_messages_and_recovers(procs, zenoh_router, zsession, small_disk):
+    """The recorder as a process over a real router, writing into a 2 MB tmpfs that a ballast file fills, then
+    frees: no empty files, status back to ok, and messages read back + counted losses == messages sent."""
+    out = small_disk / "logs"
+    health, sub = _health_watch(zsession)
+    _recorder(procs, zenoh_router, out, "--param", "key_filter=deckland/test/**", "--param", "flush_period_s=0.2",
+              "--param", "retry_period_s=0.3", "--param", "backlog_max_mb=0.05",
+              "--param", "min_free_space_mb=0.1")
+    wait_for(lambda: any(h.status == "ok" for _, h in health), 20, what="recorder health ok")
+    pub = zsession.declare_publisher("deckland/test/counter")
+    wait_for(lambda: pub.matching_status.matching, 10, what="the recorder's subscription to reach us")
+    sent = 0
+
+    def send_for(duration_s: float) -> None:
+        nonlocal sent
+        end = time.monotonic() + duration_s
+        while time.monotonic() < end:
+            pub.put(json.dumps({"stamp_s": time.time(), "i": sent, "pad": "x" * 250}).encode())
+            sent += 1
+            time.sleep(0.005)
+
+    send_for(1.0)
+    ballast = small_disk / "ballast"
+    stop = threading.Event()
+    filler = threading.Thread(target=lambda: _fill(ballast))
+    filler.start()  # fills while we keep publishing
+    while filler.is_alive():
+        send_for(0.05)
+    filler.join()
+    t_full = time.time()
+    send_for(1.0)
+    wait_for(lambda: any(t > t_full and h.status == "error" for t, h in health), 10, what="Health status error")
+    send_for(2.0)  # ~130 kB while the disk is full: more than the 50 kB backlog
+    ballast.unlink()
+    t_free = time.time()
+    send_for(1.5)
+    wait_for(lambda: any(t > t_free and h.status == "ok" for t, h in health), 10, what="recovery to ok")
+    send_for(0.5)
+    stop.set()
+
+    def settled():
+        c = health[-1][1].counters
+        return c.get("rx") == sent and c.get("queued") == 0 and c.get("backlog_messages", 0) == 0
+    wait_for(settled, 10, what="the recorder to receive everything and empty its backlog")
+    c = dict(health[-1][1].counters)
+    assert health[-1][1].status == "ok", health[-1][1]
+    sub.undeclare()
+    procs.stop_all()
+
+    files = sorted(out.glob("*.mcap"))
+    sizes = {f.name: f.stat().st_size for f in files}
+    assert all(s > 0 for s in sizes.values()), sizes
+    got: list[int] = []
+    for f in files:
+        msgs = read_log(f).messages
+        assert msgs, f"{f.name}: no message in the file"
+        got += [json.loads(m.data)["i"] for m in msgs]
+    assert len(got) == len(set(got)), "a message was written twice"
+    lost = sum(c.get(k, 0) for k in LOSS_COUNTERS)
+    print(f"sent {sent}, read back {len(got)}, counted lost {lost} {({k: c.get(k, 0) for k in LOSS_COUNTERS})}, "
+          f"files {sizes}")
+    assert c["lost"] == lost
+    assert len(got) + lost == sent
+    assert c["dropped_backlog_full"] > 0  # the backlog bound was reached and counted
+    assert len(files) >= 2  # a new file after the recovery
+
+
+def test_failed_opens_leave_no_empty_files_and_the_backlog_is_bounded_in_bytes(tmp_path):
+    """Files whose header cannot be written are removed; the in-memory backlog keeps at most backlog_max_mb, the
+    oldest dropped and counted, and what is still waiting at close is counted too."""
+    def opener(path: Path):
+        return _FillingFile(path, 0)  # created, then ENOSPC on the first byte: a 0-byte file
+
+    p = RecorderParams(retry_period_s=0.5, flush_period_s=0.2, backlog_max_mb=0.01, min_free_space_mb=0.0)
+    w = LogWriter(tmp_path, "hexa1", "ground", p, opener=opener)
+    events = list(_ticks(200, 1_797_000_000.0, 0.05, size=100))  # ~250 B each, 10 s: 20 retries
+    for t, k, pl in events:
+        w.write(k, pl, t)
+        w.tick(t)
+        assert w.stats["backlog_bytes"] <= 10_000
+    assert w.stats["write_errors"] >= 19 and w.stats["files_removed_empty"] == w.stats["write_errors"]
+    assert list(tmp_path.iterdir()) == [] and w.files == []
+    waiting = w.stats["backlog_messages"]
+    assert waiting > 0
+    w.close(events[-1][0] + 1)  # the last attempt fails too
+    assert w.stats["lost_at_stop"] == waiting and w.stats["backlog_messages"] == 0
+    assert w.stats["dropped_backlog_full"] + w.stats["lost_at_stop"] == len(events) == w.lost
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_low_free_space_closes_cleanly_waits_and_recovers_with_exact_counts(tmp_path):
+    """The free-space reserve: below it the file is finished (footer), no file is created until twice the reserve
+    is free, then the backlog goes into the new file; read back + counted losses == messages given."""
+    free = {"b": 10**9}
+    statuses: list[str] = []
+    p = RecorderParams(retry_period_s=0.5, flush_period_s=0.2, backlog_max_mb=0.005, min_free_space_mb=1.0)
+    w = LogWriter(tmp_path, "hexa1", "ground", p, free_space=lambda d: free["b"],
+                  on_status=lambda s, d: statuses.append(s))
+    events = list(_ticks(300, 1_797_000_000.0, 0.05, size=100))
+    for i, (t, k, pl) in enumerate(events):
+        if i == 50:
+            free["b"] = 900_000  # below the 1 MB reserve
+        if i == 150:
+            free["b"] = 1_500_000  # above it, but not twice: still waiting
+        if i == 200:
+            free["b"] = 2_500_000
+        w.write(k, pl, t)
+        w.tick(t)
+        if i == 199:
+            assert len(w.files) == 1 and w.error and "disk full" in w.error
+    w.close(events[-1][0] + 1)
+    assert [s for i, s in enumerate(statuses) if i == 0 or statuses[i - 1] != s] == ["error", "ok"]
+    assert len(w.files) == 2 and all(read_log(f).walk.has_footer for f in w.files)
+    got = [m.data for f in w.files for m in read_log(f).messages]
+    assert len(got) == len(set(got)) and len(got) + w.lost == len(events)
+    assert w.stats["dropped_backlog_full"] > 0 and w.stats["lost_write_error"] == 0
+    sent = [pl for _, _, pl in events]
+    assert got == [pl for pl in sent if pl in set(got)]  # in order; what is lost is the oldest of the backlog
+    counters = [m for m in read_log(w.files[-1]).metadata if m.name == "deckland_recorder_counters"]
+    assert counters and int(counters[0].metadata["dropped_backlog_full"]) == w.stats["dropped_backlog_full"]
+
+
+def test_enospc_mid_file_truncates_to_the_last_good_flush(tmp_path):
+    """What a file holds after a write error is exactly what was recorded minus what was counted lost."""
+    opened = {"n": 0}
+
+    def opener(path: Path):
+        opened["n"] += 1
+        return _FillingFile(path, 20_000 if opened["n"] == 1 else 10**9)
+
+    p = RecorderParams(retry_period_s=0.5, flush_period_s=0.3, chunk_size_bytes=2048, min_free_space_mb=0.0)
+    w = LogWriter(tmp_path, "hexa1", "ground", p, opener=opener)
+    events = list(_ticks(200, 1_797_000_000.0, 0.05, size=150))
+    for t, k, pl in events:
+        w.write(k, pl, t)
+        w.tick(t)
+    w.close(events[-1][0] + 1)
+    first, second = w.files
+    assert w.stats["lost_write_error"] > 0
+    n_first = len(read_log(first).messages)  # the truncated file, read directly
+    assert n_first > 0 and read_log(first).walk.dropped_chunks == 0
+    assert n_first + len(read_log(second).messages) + w.lost == len(events)

@@ -10,7 +10,7 @@ import re
 from pathlib import Path
 
 import pytest
-from conftest import SHARED_REF
+from conftest import DATA
 from deckland.services.rtk_relay.core import RelayConfig, RelayCore
 from deckland.services.rtk_relay.parsers import (
     LineError,
@@ -22,11 +22,9 @@ from deckland.services.rtk_relay.parsers import (
 from deckland.shared.geodesy import NedFrame
 from deckland.shared.timebase import gpst_to_unix
 
-RTK = SHARED_REF / "rtklib" / "solutions"
+RTK = DATA / "rtklib" / "solutions"
 JD_BASE = NedFrame.from_ecef(3774696.5547, -596647.9083, 5089485.6511)  # RTCM 1005 ARP of the jd base
 GEONET_BASE = NedFrame.from_ecef(-3978241.958, 3382840.234, 3649900.853)
-
-pytestmark = pytest.mark.skipif(not RTK.is_dir(), reason=f"shared RTKLIB reference data not found at {RTK}")
 
 
 def fmt_of(name: str) -> str:

@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import SHARED_REF, free_port, wait_for
+from conftest import DATA, free_port, wait_for
 from deckland.services.rtk_relay.core import health_status
 from deckland.services.rtk_relay.sources import ReplayPacer, SerialSource, SourceEvent, parse_source
 from deckland.shared import keys
@@ -19,10 +19,9 @@ from deckland.shared.codec import decode
 from deckland.shared.geodesy import NedFrame
 from deckland.shared.messages import Health, RtkSolution
 
-RTK = SHARED_REF / "rtklib" / "solutions"
+RTK = DATA / "rtklib" / "solutions"
 JD_BASE = NedFrame.from_ecef(3774696.5547, -596647.9083, 5089485.6511)
 ORIGIN = f"{JD_BASE.lat_deg:.10f},{JD_BASE.lon_deg:.10f},{JD_BASE.height_m:.4f}"
-needs_ref = pytest.mark.skipif(not RTK.is_dir(), reason=f"shared RTKLIB reference data not found at {RTK}")
 
 
 # ------------------------------------------------------------------------------------------------ pure parts
@@ -75,7 +74,6 @@ def test_health_status():
     assert health_status(connected=True, last_fix="float", last_epoch_recv_s=99.0, **kw)[0] == "degraded"
 
 
-@needs_ref
 def test_serial_source_over_a_pty():
     """A real tty (pty pair): pyserial opens the slave end, we write RTKLIB lines into the master end."""
     master, slave = os.openpty()
@@ -185,7 +183,6 @@ def capture_lines(name: str) -> list[bytes]:
 
 
 @pytest.mark.process
-@needs_ref
 def test_tcpcli_reconnects_after_the_server_drops(procs, zenoh_router, zsession):
     lines = capture_lines("rtkrcv_outstr1_llh_vel_tcpsvr52001.txt")
     port = free_port()
@@ -223,7 +220,6 @@ def test_tcpcli_reconnects_after_the_server_drops(procs, zenoh_router, zsession)
 
 
 @pytest.mark.process
-@needs_ref
 def test_tcpsvr_accepts_a_new_connection(procs, zenoh_router, zsession):
     lines = capture_lines("rtkrcv_outstr2_nmea_tcpsvr52002.txt")
     port = free_port()
@@ -266,7 +262,6 @@ def test_tcpsvr_accepts_a_new_connection(procs, zenoh_router, zsession):
 
 
 @pytest.mark.process
-@needs_ref
 def test_file_replay_at_recorded_speed(procs, zenoh_router, zsession):
     path = RTK / "rnx2rtkp/jd_kin_llh_vel.pos"
     col = Collector(zsession, "platform")
@@ -303,7 +298,6 @@ def test_file_replay_at_recorded_speed(procs, zenoh_router, zsession):
 
 
 @pytest.mark.process
-@needs_ref
 def test_start_errors_are_clear(procs, tmp_path: Path):
     body = tmp_path / "nohdr.pos"
     body.write_bytes(b"".join(ln for ln in (RTK / "rnx2rtkp/jd_kin_llh_vel.pos").read_bytes().splitlines(True)
@@ -335,7 +329,6 @@ def test_start_errors_are_clear(procs, tmp_path: Path):
 
 
 @pytest.mark.process
-@needs_ref
 def test_options_and_params_from_the_config_file(procs, zenoh_router, zsession, tmp_path: Path):
     from deckland.shared.messages import ParamState
 
@@ -363,7 +356,6 @@ def test_options_and_params_from_the_config_file(procs, zenoh_router, zsession, 
 
 
 @pytest.mark.process
-@needs_ref
 def test_health_thresholds_are_live_params(procs, zenoh_router, zsession):
     from deckland.shared.codec import encode
     from deckland.shared.messages import ParamUpdate, ParamUpdateResult

@@ -1,11 +1,11 @@
-"""rtk-relay against a really running rtkrcv (RTKLIB 2.4.3) replaying the shared u-blox rover+base logs in real time.
+"""rtk-relay against a really running rtkrcv (RTKLIB 2.4.3) replaying the u-blox rover+base logs in real time.
 
 rtkrcv fast-forwards the first 1300 s of the logs (``::+1300``), then plays at 1 Hz from GPST TOW ~218631.
 The relays run as processes and publish on real loopback zenoh. Each test takes ~15 s."""
 
 from __future__ import annotations
 
-import gzip
+import lzma
 import math
 import os
 import re
@@ -17,13 +17,14 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import SHARED_REF, free_port, wait_for
+from conftest import DATA, free_port, wait_for
 from deckland.shared.geodesy import NedFrame
 from deckland.shared.timebase import gpst_to_unix
 from test_rtk_relay import Collector
 
-RTKLIB = SHARED_REF / "rtklib"
-DATA = RTKLIB / "data" / "jdesbonnet_GNSS_RTK_data_20181009"
+RTKLIB = DATA / "rtklib"
+#: the u-blox logs, cut after rtkrcv's 1300 s fast-forward plus 100 s of real time (tests/data/README.md)
+JD = RTKLIB / "data" / "jdesbonnet_GNSS_RTK_data_20181009"
 CONF = RTKLIB / "conf"
 #: base position: the RTCM 1005 ARP of the base log (README)
 BASE = NedFrame.from_ecef(3774696.5547, -596647.9083, 5089485.6511)
@@ -33,7 +34,6 @@ CAPTURE = RTKLIB / "solutions" / "rtkrcv_tcp"
 pytestmark = [
     pytest.mark.process,
     pytest.mark.skipif(shutil.which("rtkrcv") is None, reason="rtkrcv (RTKLIB) is not on PATH: apt-get install rtklib"),
-    pytest.mark.skipif(not DATA.is_dir() or not CONF.is_dir(), reason=f"shared RTKLIB data not found at {RTKLIB}"),
 ]
 
 
@@ -42,9 +42,9 @@ def logs_dir(tmp_path_factory) -> Path:
     """The two raw logs unpacked, with their time-tag files beside them (for ``::T`` real-time playback)."""
     d = tmp_path_factory.mktemp("rtkrcv")
     for name in ("rover-20181009-1221.ubx", "base-20181009-1220.ubx"):
-        with gzip.open(DATA / f"{name}.gz", "rb") as src, (d / name).open("wb") as dst:
+        with lzma.open(JD / f"{name}.xz", "rb") as src, (d / name).open("wb") as dst:
             shutil.copyfileobj(src, dst)
-        shutil.copy(DATA / f"{name}.tag", d / f"{name}.tag")
+        shutil.copy(JD / f"{name}.tag", d / f"{name}.tag")
     return d
 
 

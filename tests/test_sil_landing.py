@@ -10,19 +10,17 @@ from __future__ import annotations
 
 import io
 import json
-import os
-import signal
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 
 import pytest
-from conftest import Procs, free_port, wait_for
+from conftest import Procs, free_port, run_sil_headless, wait_for
 from deckland.shared import keys
 from deckland.shared.codec import decode
-from deckland.shared.messages import DeckState, schema_for_key
+from deckland.shared.graph import schema_for_key
+from deckland.shared.messages import DeckState
 
 pytestmark = [pytest.mark.process, pytest.mark.slow]
 
@@ -46,18 +44,8 @@ def sil_run(tmp_path_factory) -> SilRun:
     report = tmp / "report.json"
     log_dir = tmp / "logs"
     timeout_s = 300.0
-    cmd = [sys.executable, "-m", "deckland", "sil", "--headless", "--free-ports", "--land-after", "20",
-           "--until-landed", "--timeout", str(timeout_s), "--report", str(report), "--log-dir", str(log_dir),
-           "--record", "--quiet", *SCENARIO]
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
-    try:
-        out, _ = p.communicate(timeout=timeout_s + 60)
-    except subprocess.TimeoutExpired:
-        os.killpg(p.pid, signal.SIGINT)
-        out, _ = p.communicate(timeout=30)
-        pytest.fail(f"deckland sil did not exit by itself:\n{out[-4000:]}")
-    assert report.exists(), f"no report written:\n{out[-4000:]}"
-    return SilRun(p.returncode, json.loads(report.read_text()), out, log_dir)
+    rc, rep, out = run_sil_headless(["--land-after", "20", "--record", *SCENARIO], report, log_dir, timeout_s)
+    return SilRun(rc, rep, out, log_dir)
 
 
 def test_sil_lands_in_wind_and_waves(sil_run):

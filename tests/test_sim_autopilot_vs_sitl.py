@@ -4,19 +4,25 @@
 from __future__ import annotations
 
 import csv
+import io
+import lzma
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
-from conftest import SHARED_REF
+from conftest import DATA
 from deckland.services.sim import autopilot as A
 from deckland.services.sim.params import SimParams
 from deckland.services.sim.world import World
 
-SITL = SHARED_REF / "reference" / "ardupilot-sitl"
-needs_sitl = pytest.mark.skipif(not (SITL / "sitl_hexa_state.csv").exists(),
-                                reason=f"ArduPilot SITL reference data not found in {SITL}")
+SITL = DATA / "ardupilot-sitl"
+
+
+def sitl_csv(name: str) -> csv.DictReader:
+    """Rows of one of the SITL's CSVs (stored xz-compressed, unchanged); a missing file fails."""
+    return csv.DictReader(io.StringIO(lzma.decompress((SITL / f"{name}.xz").read_bytes()).decode()))
+
 
 #: probe time (s) at which the replay starts; the World's t = 0 is this probe time
 T0 = 44.0
@@ -28,8 +34,8 @@ def _f(v: str) -> float | None:
 
 
 def load_sitl_state() -> dict[str, np.ndarray]:
-    rows = [r for r in csv.DictReader(open(SITL / "sitl_hexa_state.csv")) if r["msg"] == "LOCAL_POSITION_NED"]
-    att = [r for r in csv.DictReader(open(SITL / "sitl_hexa_state.csv")) if r["msg"] == "ATTITUDE"]
+    rows = [r for r in sitl_csv("sitl_hexa_state.csv") if r["msg"] == "LOCAL_POSITION_NED"]
+    att = [r for r in sitl_csv("sitl_hexa_state.csv") if r["msg"] == "ATTITUDE"]
     out = {k: np.array([float(r[k]) for r in rows]) for k in ("t_s", "x", "y", "z", "vx", "vy", "vz")}
     out["tb"] = np.array([float(r["time_boot_ms"]) / 1000.0 for r in rows])
     out["att_t"] = np.array([float(r["t_s"]) for r in att])
@@ -40,13 +46,13 @@ def load_sitl_state() -> dict[str, np.ndarray]:
 
 
 def load_sitl_targets() -> dict[str, np.ndarray]:
-    rows = list(csv.DictReader(open(SITL / "sitl_hexa_position_target.csv")))
+    rows = list(sitl_csv("sitl_hexa_position_target.csv"))
     return {"t_s": np.array([float(r["t_s"]) for r in rows]), "vx": np.array([float(r["vx"]) for r in rows]),
             "mode": np.array([int(r["mode"]) for r in rows]), "phase": [r["phase"] for r in rows]}
 
 
 def load_events() -> list[dict]:
-    return list(csv.DictReader(open(SITL / "sitl_hexa_events.csv")))
+    return list(sitl_csv("sitl_hexa_events.csv"))
 
 
 @dataclass
@@ -80,7 +86,7 @@ def script_from_reference() -> list[tuple[float, str, tuple]]:
             acts.append((t, "arm", (prm[0] == 1, prm[1] == A.FORCE_DISARM_MAGIC)))
         elif cmd == 22:
             acts.append((t, "takeoff", (prm[6],)))
-    for r in csv.DictReader(open(SITL / "sitl_hexa_setpoints_sent.csv")):
+    for r in sitl_csv("sitl_hexa_setpoints_sent.csv"):
         t = float(r["t_s"])
         if T0 <= t < 235.0:
             acts.append((t, "sp", (int(r["frame"]), int(r["type_mask"]), float(r["sp_vx"]), float(r["sp_vy"]),
@@ -190,8 +196,6 @@ T_LAST_SETPOINT = 187.201  # guided_timeout.t_last_setpoint_wall_s
 
 @pytest.fixture(scope="module")
 def sitl() -> dict[str, np.ndarray]:
-    if not (SITL / "sitl_hexa_state.csv").exists():
-        pytest.skip(f"ArduPilot SITL reference data not found in {SITL}")
     s = load_sitl_state()
     s["t"] = sitl_time_axis(s)
     s["att_t_fixed"] = sitl_time_axis(s, "att_tb", "att_t")
@@ -200,8 +204,6 @@ def sitl() -> dict[str, np.ndarray]:
 
 @pytest.fixture(scope="module")
 def replay() -> Replay:
-    if not (SITL / "sitl_hexa_setpoints_sent.csv").exists():
-        pytest.skip(f"ArduPilot SITL reference data not found in {SITL}")
     return run_replay()
 
 
@@ -213,7 +215,6 @@ def _within(sim: float, ref: float, rel: float, abs_tol: float = 0.0) -> bool:
 COMPARISON: list[str] = []
 
 
-@needs_sitl
 @pytest.mark.parametrize("phase,t_step,key,skey,dv", STEPS, ids=[s[0] for s in STEPS])
 def test_velocity_step_matches_sitl(replay, sitl, phase, t_step, key, skey, dv):
     """Rise time (10-90 %), dead time and time constant of each velocity step within 15 % of the SITL's
@@ -235,7 +236,6 @@ def test_velocity_step_matches_sitl(replay, sitl, phase, t_step, key, skey, dv):
     assert _within(sim["t10"], ref["t10"], rel, 0.03)
 
 
-@needs_sitl
 @pytest.mark.parametrize("phase,t0,t1", [("vx2", 74.3, 80.0), ("vx2_0", 89.3, 95.0), ("vy2", 104.3, 110.0),
                                           ("vx5", 149.3, 156.0), ("vx5_0", 164.3, 170.0), ("vz1", 134.3, 138.0)])
 def test_peak_acceleration_matches_sitl(replay, sitl, phase, t0, t1):
@@ -252,7 +252,6 @@ def test_peak_acceleration_matches_sitl(replay, sitl, phase, t0, t1):
     assert _within(sim, ref, 0.15)
 
 
-@needs_sitl
 @pytest.mark.parametrize("phase,t0,t1,angle,which", [
     ("vx2", 74.3, 89.3, "pitch", "min"), ("vx2_0", 89.3, 104.3, "pitch", "max"), ("vy2", 104.3, 119.3, "roll", "max"),
     ("vx5", 149.3, 164.3, "pitch", "min"), ("vx5_0", 164.3, 179.3, "pitch", "max"),
@@ -273,7 +272,6 @@ def test_lean_angle_matches_sitl(replay, sitl, phase, t0, t1, angle, which):
     assert _within(sim, ref, 0.15, math.radians(0.3))
 
 
-@needs_sitl
 def test_heading_turns_toward_travel_when_yaw_ignored(replay, sitl):
     t = np.array(replay.t)
     yaw = replay.arr("yaw")
@@ -295,7 +293,6 @@ def test_heading_turns_toward_travel_when_yaw_ignored(replay, sitl):
     assert _within(t[i0] - 104.298, at[j0] - 104.298, 0.15, 0.05)
 
 
-@needs_sitl
 def test_guided_timeout_like_sitl(replay):
     """Target velocity zero 3.0 s after the last setpoint; the vehicle then brakes and hovers; mode stays GUIDED;
     no STATUSTEXT. SITL: target < 1.95 at 3.02 s, vx falls from 3.30 s, < 0.2 m/s at 4.36 s, 7.42 m flown."""
@@ -316,7 +313,6 @@ def test_guided_timeout_like_sitl(replay):
     assert not [x for x in replay.texts if tl < x[0] < 197.3]
 
 
-@needs_sitl
 def test_setpoints_ignored_outside_guided(replay):
     t = np.array(replay.t)
     for t0, t1 in ((48.065, 50.065), (200.3, 206.3)):  # STABILIZE on the ground, BRAKE at 10 m
@@ -326,7 +322,6 @@ def test_setpoints_ignored_outside_guided(replay):
     assert replay.world.autopilot.ignored_setpoints > 0
 
 
-@needs_sitl
 def test_takeoff_landing_and_acks_like_sitl(replay):
     t = np.array(replay.t)
     alt = -replay.arr("d")

@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import SHARED_REF
+from conftest import DATA
 from deckland.services.sim.gnss import GnssConfig, GnssReceiver, config_from_params
 from deckland.services.sim.params import SimParams
 from deckland.services.sim.rtklib_format import LlhSolution, format_llh, parse_llh
@@ -21,15 +21,13 @@ from deckland.shared.params import update
 from deckland.shared.timebase import gpst_to_unix
 from test_sim_mavlink import FakeWorld
 
-RTKRCV_DIR = SHARED_REF / "rtklib" / "solutions" / "rtkrcv_tcp"
+RTKRCV_DIR = DATA / "rtklib" / "solutions" / "rtkrcv_tcp"
 RTKRCV_LLH = RTKRCV_DIR / "rtkrcv_outstr1_llh_vel_tcpsvr52001.txt"
 FRAME = NedFrame(63.45, 10.35, 45.0)
 T0 = 1_800_000_000.0  # a UNIX time (2027)
 
 
 def _real_lines() -> list[bytes]:
-    if not RTKRCV_LLH.exists():
-        pytest.skip(f"reference capture missing: {RTKRCV_LLH} (set DECKLAND_SHARED_REF)")
     data = RTKRCV_LLH.read_bytes()
     assert data.endswith(b"\r\n")
     return data.split(b"\r\n")[:-1]

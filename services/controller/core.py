@@ -24,14 +24,16 @@ descend; no fresh vehicle position -> zero velocity; FSM not engaged (or never h
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
+from deckland.shared.angles import wrap_pi
 from deckland.shared.messages import AutopilotOdometry, DeckState, FsmState, RtkSolution, VelocityCommand
+from deckland.shared.rtk import fix_at_least
 
 from .params import ControllerParams
-
-FIX_RANK: dict[str, int] = {"fix": 6, "float": 5, "ppp": 4, "dgps": 3, "sbas": 2, "single": 1, "dr": 0, "none": -1}
 
 
 @dataclass
@@ -42,10 +44,6 @@ class ControllerInputs:
     deck: DeckState | None = None
     rtk: RtkSolution | None = None
     odometry: AutopilotOdometry | None = None
-
-
-def _wrap_pi(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class AltitudePid:
@@ -87,28 +85,46 @@ class AltitudePid:
 
 
 class HorizontalPid:
-    """PI on position error + P on velocity error + feedforward, per axis; accumulating clamped integral."""
+    """PI on position error + P on velocity error + feedforward, per axis; accumulating clamped integral.
+
+    Plain floats per axis (north, east): the very operations numpy did elementwise on 2-vectors, without the
+    arrays (which cost more than the arithmetic at this size)."""
 
     def __init__(self) -> None:
-        self.integral = np.zeros(2)
+        self.integral: tuple[float, float] = (0.0, 0.0)
 
     def reset(self) -> None:
-        self.integral = np.zeros(2)
+        self.integral = (0.0, 0.0)
 
-    def step(self, p: ControllerParams, err: np.ndarray, err_rate: np.ndarray, ff: np.ndarray, dt: float,
-             integrate: bool = True) -> np.ndarray:
+    def step(self, p: ControllerParams, err: Sequence[float], err_rate: Sequence[float], ff: Sequence[float],
+             dt: float, integrate: bool = True) -> tuple[float, float]:
+        return self.step_ne(p, float(err[0]), float(err[1]), float(err_rate[0]), float(err_rate[1]), float(ff[0]),
+                            float(ff[1]), dt, integrate)
+
+    def step_ne(self, p: ControllerParams, err_n: float, err_e: float, rate_n: float, rate_e: float, ff_n: float,
+                ff_e: float, dt: float, integrate: bool = True) -> tuple[float, float]:
+        """:meth:`step` on the components."""
         if p.kp_east < 0.0 and p.ki_east < 0.0 and p.kd_east < 0.0:  # same gains on north and east
-            kp, ki, kd = p.kp_horizontal, p.ki_horizontal, p.kd_horizontal
+            kp_n = kp_e = p.kp_horizontal
+            ki_n = ki_e = p.ki_horizontal
+            kd_n = kd_e = p.kd_horizontal
         else:  # per-axis gains (north, east), as the thesis's x/y tables
-            kp = np.array([p.kp_horizontal, p.kp_east if p.kp_east >= 0.0 else p.kp_horizontal])
-            ki = np.array([p.ki_horizontal, p.ki_east if p.ki_east >= 0.0 else p.ki_horizontal])
-            kd = np.array([p.kd_horizontal, p.kd_east if p.kd_east >= 0.0 else p.kd_horizontal])
+            kp_n, kp_e = p.kp_horizontal, p.kp_east if p.kp_east >= 0.0 else p.kp_horizontal
+            ki_n, ki_e = p.ki_horizontal, p.ki_east if p.ki_east >= 0.0 else p.ki_horizontal
+            kd_n, kd_e = p.kd_horizontal, p.kd_east if p.kd_east >= 0.0 else p.kd_horizontal
+        i_n, i_e = self.integral
         if integrate:
-            e_int = np.where(np.abs(err) <= p.integral_zone_horizontal_m, err, 0.0)  # near the target only
-            self.integral = np.clip(self.integral + ki * e_int * dt,
-                                    -p.max_integral_horizontal_mps, p.max_integral_horizontal_mps)
-        self.integral = np.where(np.asarray(ki) <= 0.0, 0.0, self.integral)
-        return ff + kp * err + self.integral + kd * err_rate
+            zone, lim = p.integral_zone_horizontal_m, p.max_integral_horizontal_mps
+            e_n = err_n if abs(err_n) <= zone else 0.0  # near the target only
+            e_e = err_e if abs(err_e) <= zone else 0.0
+            i_n = min(max(i_n + ki_n * e_n * dt, -lim), lim)
+            i_e = min(max(i_e + ki_e * e_e * dt, -lim), lim)
+        if ki_n <= 0.0:
+            i_n = 0.0
+        if ki_e <= 0.0:
+            i_e = 0.0
+        self.integral = (i_n, i_e)
+        return ff_n + kp_n * err_n + i_n + kd_n * rate_n, ff_e + kp_e * err_e + i_e + kd_e * rate_e
 
 
 def forecast_rate(deck: DeckState, at_s: float) -> float | None:
@@ -117,19 +133,34 @@ def forecast_rate(deck: DeckState, at_s: float) -> float | None:
     if len(fc) < 2 or step <= 0.0:
         return None
     k = min(max(round(at_s / step - 0.5), 0), len(fc) - 2)
-    return (fc[k + 1] - fc[k]) / step
+    rate: float = (fc[k + 1] - fc[k]) / step
+    return rate
 
 
-def saturate_horizontal(v: np.ndarray, limit: float) -> np.ndarray:
-    n = float(np.hypot(v[0], v[1]))
-    return v * (limit / n) if n > limit else v
+def _hypot(x: float, y: float) -> float:
+    # numpy's hypot (the C library's), not math.hypot: the two differ in the last bit for some inputs
+    return float(np.hypot(x, y))
 
 
-@dataclass
+def saturate_horizontal(vn: float, ve: float, limit: float) -> tuple[float, float]:
+    # clearly inside the limit (the squares' sum has a relative error of a few 1e-16; the margin is 1e-9): no hypot
+    # needed, the answer is the same
+    if limit > 0.0 and vn * vn + ve * ve < limit * limit * (1.0 - 1e-9):
+        return vn, ve
+    n = _hypot(vn, ve)
+    if n > limit:
+        f = limit / n
+        return vn * f, ve * f
+    return vn, ve
+
+
+#: where the vehicle's position came from (``VelocityCommand.vehicle_source``)
+VehicleSource = Literal["rtk", "autopilot", "none"]
+
+
 class _Vehicle:
-    pos: np.ndarray
-    vel: np.ndarray
-    source: str  # "rtk" | "autopilot"
+    def __init__(self, n: float, e: float, d: float, vn: float, ve: float, vd: float, source: VehicleSource) -> None:
+        self.n, self.e, self.d, self.vn, self.ve, self.vd, self.source = n, e, d, vn, ve, vd, source
 
 
 class Controller:
@@ -139,7 +170,7 @@ class Controller:
         self.params = params
         self.alt = AltitudePid()
         self.hor = HorizontalPid()
-        self.offset_ned: np.ndarray | None = None  # RTK NED - autopilot local NED
+        self.offset_ned: tuple[float, float, float] | None = None  # RTK NED - autopilot local NED
         self._offset_t: float | None = None
         self._last_now: float | None = None
         self._engaged = False
@@ -148,7 +179,7 @@ class Controller:
         self._last_deck: DeckState | None = None
         self._fsm_hold_height: float | None = None  # latched height above the deck while the FSM is stale
         self._deck_hold_down: float | None = None  # latched absolute down while the deck is lost
-        self._hold_ne: np.ndarray | None = None  # latched position when there never was a deck
+        self._hold_ne: tuple[float, float] | None = None  # latched position when there never was a deck
         self.mode = "idle"
 
     def set_params(self, params: ControllerParams) -> None:
@@ -161,48 +192,55 @@ class Controller:
         gap = rtk.sample_time_s - odo.sample_time_s
         if abs(gap) > self.params.odometry_timeout_s:
             return
-        odo_at = np.array([odo.north_m, odo.east_m, odo.down_m]) + gap * np.array([odo.vn_mps, odo.ve_mps, odo.vd_mps])
-        raw = np.array([rtk.north_m, rtk.east_m, rtk.down_m]) - odo_at
+        raw_n = rtk.north_m - (odo.north_m + gap * odo.vn_mps)
+        raw_e = rtk.east_m - (odo.east_m + gap * odo.ve_mps)
+        raw_d = rtk.down_m - (odo.down_m + gap * odo.vd_mps)
         tau = self.params.offset_time_constant_s
-        if self.offset_ned is None or self._offset_t is None or tau <= 0.0:
-            self.offset_ned = raw
+        off = self.offset_ned
+        if off is None or self._offset_t is None or tau <= 0.0:
+            self.offset_ned = (raw_n, raw_e, raw_d)
         else:
             a = 1.0 - math.exp(-(rtk.sample_time_s - self._offset_t) / tau)
-            self.offset_ned = self.offset_ned + a * (raw - self.offset_ned)
+            o_n, o_e, o_d = off
+            self.offset_ned = (o_n + a * (raw_n - o_n), o_e + a * (raw_e - o_e), o_d + a * (raw_d - o_d))
         self._offset_t = rtk.sample_time_s
 
     def _vehicle(self, inp: ControllerInputs, now: float) -> _Vehicle | None:
         p = self.params
         rtk, odo = inp.rtk, inp.odometry
         rtk_ok = (rtk is not None and now - rtk.sample_time_s <= p.rtk_timeout_s
-                  and FIX_RANK[rtk.fix] >= FIX_RANK[p.min_vehicle_fix])
+                  and fix_at_least(rtk.fix, p.min_vehicle_fix))
         odo_ok = odo is not None and now - odo.sample_time_s <= p.odometry_timeout_s
-        odo_vel = np.array([odo.vn_mps, odo.ve_mps, odo.vd_mps]) if odo_ok and odo is not None else None
         if rtk_ok and odo_ok and rtk is not None and odo is not None:
             self._update_offset(rtk, odo)
         if rtk_ok and rtk is not None:
-            if odo_vel is not None:
-                vel = odo_vel
+            if odo_ok and odo is not None:
+                vn, ve, vd = odo.vn_mps, odo.ve_mps, odo.vd_mps
             elif rtk.has_velocity:
-                vel = np.array([rtk.vn_mps, rtk.ve_mps, rtk.vd_mps])
+                vn, ve, vd = rtk.vn_mps, rtk.ve_mps, rtk.vd_mps
             else:
-                vel = np.zeros(3)
+                vn = ve = vd = 0.0
             lag = min(max(now - rtk.sample_time_s, 0.0), p.rtk_timeout_s)
-            return _Vehicle(np.array([rtk.north_m, rtk.east_m, rtk.down_m]) + vel * lag, vel, "rtk")
-        if odo_ok and odo is not None and odo_vel is not None and self.offset_ned is not None:
+            return _Vehicle(rtk.north_m + vn * lag, rtk.east_m + ve * lag, rtk.down_m + vd * lag, vn, ve, vd, "rtk")
+        off = self.offset_ned
+        if odo_ok and odo is not None and off is not None:
             lag = min(max(now - odo.sample_time_s, 0.0), p.odometry_timeout_s)
-            pos = np.array([odo.north_m, odo.east_m, odo.down_m]) + self.offset_ned + odo_vel * lag
-            return _Vehicle(pos, odo_vel, "autopilot")
+            vn, ve, vd = odo.vn_mps, odo.ve_mps, odo.vd_mps
+            return _Vehicle(odo.north_m + off[0] + vn * lag, odo.east_m + off[1] + ve * lag,
+                            odo.down_m + off[2] + vd * lag, vn, ve, vd, "autopilot")
         return None
 
     # ------------------------------------------------------------------ helpers
     def _yaw(self, inp: ControllerInputs) -> float:
         p = self.params
+        yaw: float
         if p.yaw_mode == "ship" and self._last_deck is not None:
-            return _wrap_pi(self._last_deck.heading_rad)
-        if p.yaw_mode == "hold" and self._yaw_hold is not None:
-            return self._yaw_hold
-        return _wrap_pi(math.radians(p.yaw_fixed_deg))
+            yaw = wrap_pi(self._last_deck.heading_rad)
+        elif p.yaw_mode == "hold" and self._yaw_hold is not None:
+            yaw = self._yaw_hold
+        else:
+            yaw = wrap_pi(math.radians(p.yaw_fixed_deg))
+        return yaw
 
     def _deck_rate(self, deck: DeckState, now: float) -> float:
         """Deck heave rate to feed forward: from the forecast ``heave_lead_s`` ahead (the autopilot's velocity loop
@@ -211,14 +249,15 @@ class Controller:
             r = forecast_rate(deck, max(now - deck.sample_time_s, 0.0) + self.params.heave_lead_s)
             if r is not None:
                 return r
-        return deck.vd_mps
+        vd: float = deck.vd_mps
+        return vd
 
-    def _idle(self, now: float, inp: ControllerInputs, mode: str, engaged: bool, source: str = "none") -> VelocityCommand:
+    def _idle(self, now: float, inp: ControllerInputs, mode: str, engaged: bool, source: VehicleSource = "none") -> VelocityCommand:
         self.mode = mode
         self.alt.reset()
         self.hor.reset()
         return VelocityCommand(stamp_s=now, sample_time_s=now, engaged=engaged, vn_mps=0.0, ve_mps=0.0, vd_mps=0.0,
-                               yaw_rad=self._yaw(inp), vehicle_source=source)  # type: ignore[arg-type]
+                               yaw_rad=self._yaw(inp), vehicle_source=source)
 
     # ------------------------------------------------------------------ step
     def step(self, inp: ControllerInputs, now: float) -> VelocityCommand:
@@ -243,7 +282,7 @@ class Controller:
             self.alt.reset()
             self.hor.reset()
             odo = inp.odometry
-            self._yaw_hold = _wrap_pi(odo.yaw_rad) if odo is not None else None
+            self._yaw_hold = wrap_pi(odo.yaw_rad) if odo is not None else None
         self._engaged = engaged
         if last is None:
             self._fsm_hold_height = self._deck_hold_down = self._hold_ne = None
@@ -262,26 +301,29 @@ class Controller:
         if ref_deck is not None:
             self._deck_hold_down = self._hold_ne = None
             lead = min(max(now - ref_deck.sample_time_s, 0.0), p.deck_timeout_s)
-            t_ne = np.array([ref_deck.north_m + ref_deck.vn_mps * lead, ref_deck.east_m + ref_deck.ve_mps * lead])
-            v_t = np.array([ref_deck.vn_mps, ref_deck.ve_mps])
-            deck_down_raw = ref_deck.down_m + ref_deck.vd_mps * lead
+            t_n, t_e = ref_deck.north_m + ref_deck.vn_mps * lead, ref_deck.east_m + ref_deck.ve_mps * lead
+            vt_n, vt_e = ref_deck.vn_mps, ref_deck.ve_mps
+            deck_down_raw: float | None = ref_deck.down_m + ref_deck.vd_mps * lead
         else:
             flags.append("deck lost")
             lost = self._last_deck
             if lost is not None:
                 since = max(now - lost.sample_time_s, 0.0)
                 follow = min(since, p.deck_loss_follow_s)
-                t_ne = np.array([lost.north_m + lost.vn_mps * follow, lost.east_m + lost.ve_mps * follow])
-                v_t = np.array([lost.vn_mps, lost.ve_mps]) if since < p.deck_loss_follow_s else np.zeros(2)
+                t_n, t_e = lost.north_m + lost.vn_mps * follow, lost.east_m + lost.ve_mps * follow
+                if since < p.deck_loss_follow_s:
+                    vt_n, vt_e = lost.vn_mps, lost.ve_mps
+                else:
+                    vt_n = vt_e = 0.0
                 deck_down_raw = lost.down_m
             else:  # never had a deck: hold the position where it went missing
                 if self._hold_ne is None:
-                    self._hold_ne = veh.pos[:2].copy()
-                t_ne = self._hold_ne
-                v_t = np.zeros(2)
+                    self._hold_ne = (veh.n, veh.e)
+                t_n, t_e = self._hold_ne
+                vt_n = vt_e = 0.0
                 deck_down_raw = None
             if self._deck_hold_down is None:
-                self._deck_hold_down = float(veh.pos[2])
+                self._deck_hold_down = veh.d
 
         # ---------------- vertical reference
         touchdown = False
@@ -303,40 +345,45 @@ class Controller:
             else:
                 flags.append("fsm stale")
                 if self._fsm_hold_height is None:
-                    self._fsm_hold_height = float(deck_ref - veh.pos[2])
+                    self._fsm_hold_height = deck_ref - veh.d
                 height_ref, rate = self._fsm_hold_height, 0.0
                 vd_hi = min(vd_hi, deck_rate)  # no descent relative to the tracked deck
             z_ref = deck_ref - height_ref
             ff_z = rate + deck_rate
 
         # ---------------- horizontal law
-        err_ne = t_ne - veh.pos[:2]
-        ff_ne = v_t if p.deck_velocity_feedforward else np.zeros(2)
-        v_ne = self.hor.step(p, err_ne, v_t - veh.vel[:2], ff_ne, dt)
+        err_n, err_e = t_n - veh.n, t_e - veh.e
+        if p.deck_velocity_feedforward:
+            ff_n, ff_e = vt_n, vt_e
+        else:
+            ff_n = ff_e = 0.0
+        v_n, v_e = self.hor.step_ne(p, err_n, err_e, vt_n - veh.vn, vt_e - veh.ve, ff_n, ff_e, dt)
+        err_h = _hypot(err_n, err_e)
         if p.max_accel_horizontal_mps2 > 0.0:  # approach no faster than the vehicle can stop
-            lim = math.sqrt(2.0 * p.max_accel_horizontal_mps2 * float(np.hypot(err_ne[0], err_ne[1])))
-            v_ne = ff_ne + saturate_horizontal(v_ne - ff_ne, max(lim, p.min_shaping_speed_mps))
-        v_ne = saturate_horizontal(v_ne, p.max_horizontal_mps)
+            lim = math.sqrt(2.0 * p.max_accel_horizontal_mps2 * err_h)
+            s_n, s_e = saturate_horizontal(v_n - ff_n, v_e - ff_e, max(lim, p.min_shaping_speed_mps))
+            v_n, v_e = ff_n + s_n, ff_e + s_e
+        v_n, v_e = saturate_horizontal(v_n, v_e, p.max_horizontal_mps)
 
         # ---------------- vertical law
         if touchdown:
             assert ref_deck is not None
             vd = min(max(self._deck_rate(ref_deck, now) + last.descent_rate_mps, vd_lo), vd_hi)
-            err_z = z_ref - float(veh.pos[2])
+            err_z = z_ref - veh.d
             self.mode = "touchdown"
         else:
-            err_z = z_ref - float(veh.pos[2])
+            err_z = z_ref - veh.d
             if p.max_accel_alt_mps2 > 0.0:  # approach no faster than the vehicle can stop
                 lim = max(math.sqrt(2.0 * p.max_accel_alt_mps2 * abs(err_z)), p.min_shaping_speed_mps)
                 lo, hi = max(vd_lo, ff_z - lim), min(vd_hi, ff_z + lim)
                 if lo <= hi:
                     vd_lo, vd_hi = lo, hi
-            vd, _ = self.alt.step(p, err_z, ff_z - float(veh.vel[2]), ff_z, dt, vd_lo, vd_hi)
+            vd, _ = self.alt.step(p, err_z, ff_z - veh.vd, ff_z, dt, vd_lo, vd_hi)
             self.mode = "track" if not flags else "hold: " + ", ".join(flags)
 
-        hab = (deck_down_raw - float(veh.pos[2])) if deck_down_raw is not None else 0.0
+        hab = (deck_down_raw - veh.d) if deck_down_raw is not None else 0.0
         return VelocityCommand(
-            stamp_s=now, sample_time_s=now, engaged=True, vn_mps=float(v_ne[0]), ve_mps=float(v_ne[1]),
-            vd_mps=float(vd), yaw_rad=self._yaw(inp), err_north_m=float(err_ne[0]), err_east_m=float(err_ne[1]),
-            horizontal_error_m=float(np.hypot(err_ne[0], err_ne[1])), height_above_deck_m=float(hab),
-            height_ref_m=float(height_ref), vehicle_source=veh.source)  # type: ignore[arg-type]
+            stamp_s=now, sample_time_s=now, engaged=True, vn_mps=v_n, ve_mps=v_e,
+            vd_mps=float(vd), yaw_rad=self._yaw(inp), err_north_m=err_n, err_east_m=err_e,
+            horizontal_error_m=err_h, height_above_deck_m=hab,
+            height_ref_m=float(height_ref), vehicle_source=veh.source)

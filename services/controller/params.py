@@ -28,54 +28,76 @@ Any set can be loaded live (ParamUpdate on
 
 from __future__ import annotations
 
+from typing import Annotated, Literal
+
 from deckland.shared.params import Bool, Choice, Float, Params
 
 
 class ControllerParams(Params, kw_only=True):
-    rate_hz: Float("Hz", 20.0, 100.0, "VelocityCommand publish rate (read at start)") = 25.0
+    rate_hz: Annotated[float, Float("Hz", 20.0, 100.0, "VelocityCommand publish rate (read at start)")] = 25.0
     # altitude PID (error = reference down - vehicle down, output = vd)
-    kp_alt: Float("1/s", 0.0, 10.0, "Altitude PID proportional gain") = 0.6
-    ki_alt: Float("1/s^2", 0.0, 5.0, "Altitude PID integral gain") = 0.02
-    kd_alt: Float("1", 0.0, 5.0, "Altitude PID derivative gain (on the reference-minus-vehicle vertical velocity)") = 0.4
-    antiwindup: Bool("Altitude anti-windup (conditional integration + back-calculation); off: clamp only") = True
-    antiwindup_tt_s: Float("s", 0.01, 100.0, "Back-calculation tracking time of the altitude integrator") = 1.0
-    max_integral_alt_mps: Float("m/s", 0.0, 5.0, "Clamp of the altitude integral term") = 1.0
-    integral_zone_alt_m: Float("m", 0.0, 1000.0, "The altitude integral accumulates only while |error| is below this "
-                               "(removes slow biases without winding up in large transients)") = 1.0
+    kp_alt: Annotated[float, Float("1/s", 0.0, 10.0, "Altitude PID proportional gain")] = 0.6
+    ki_alt: Annotated[float, Float("1/s^2", 0.0, 5.0, "Altitude PID integral gain")] = 0.02
+    kd_alt: Annotated[float, Float("1", 0.0, 5.0,
+                                   "Altitude PID derivative gain (on the reference-minus-vehicle vertical velocity)")] = 0.4
+    antiwindup: Annotated[bool, Bool("Altitude anti-windup (conditional integration + back-calculation); off: clamp only")] = True
+    antiwindup_tt_s: Annotated[float, Float("s", 0.01, 100.0,
+                                            "Back-calculation tracking time of the altitude integrator")] = 1.0
+    max_integral_alt_mps: Annotated[float, Float("m/s", 0.0, 5.0,
+                                                 "Clamp of the altitude integral term")] = 1.0
+    integral_zone_alt_m: Annotated[float, Float("m", 0.0, 1000.0, "The altitude integral accumulates only while |error| is below this "
+                                                "(removes slow biases without winding up in large transients)")] = 1.0
     # horizontal PI + P on velocity error + target velocity feedforward (same gains on north and east)
-    kp_horizontal: Float("1/s", 0.0, 10.0, "Horizontal proportional gain on position error") = 0.8
-    ki_horizontal: Float("1/s^2", 0.0, 5.0, "Horizontal integral gain on position error") = 0.02
-    kd_horizontal: Float("1", 0.0, 5.0, "Horizontal gain on velocity error (deck minus vehicle)") = 0.8
-    kp_east: Float("1/s", -1.0, 10.0, "East proportional gain if >= 0 (thesis y axis); -1: kp_horizontal") = -1.0
-    ki_east: Float("1/s^2", -1.0, 5.0, "East integral gain if >= 0; -1: ki_horizontal") = -1.0
-    kd_east: Float("1", -1.0, 5.0, "East velocity-error gain if >= 0; -1: kd_horizontal") = -1.0
-    max_integral_horizontal_mps: Float("m/s", 0.0, 10.0, "Clamp of each horizontal integral term") = 2.0
-    integral_zone_horizontal_m: Float("m", 0.0, 1000.0, "Each horizontal integral accumulates only while that axis's "
-                                      "|error| is below this") = 1.0
-    deck_velocity_feedforward: Bool("Feed the deck's horizontal velocity forward") = True
-    deck_vd_feedforward: Bool("Feed the deck's heave rate forward when tracking the raw (unfiltered) deck") = True
-    heave_lead_s: Float("s", 0.0, 3.0, "Feed forward the deck's heave rate this far ahead (from DeckState's "
-                        "forecast) to make up for the autopilot's velocity-loop lag; 0: the current rate") = 0.6
+    kp_horizontal: Annotated[float, Float("1/s", 0.0, 10.0,
+                                          "Horizontal proportional gain on position error")] = 0.8
+    ki_horizontal: Annotated[float, Float("1/s^2", 0.0, 5.0,
+                                          "Horizontal integral gain on position error")] = 0.02
+    kd_horizontal: Annotated[float, Float("1", 0.0, 5.0,
+                                          "Horizontal gain on velocity error (deck minus vehicle)")] = 0.8
+    kp_east: Annotated[float, Float("1/s", -1.0, 10.0,
+                                    "East proportional gain if >= 0 (thesis y axis); -1: kp_horizontal")] = -1.0
+    ki_east: Annotated[float, Float("1/s^2", -1.0, 5.0,
+                                    "East integral gain if >= 0; -1: ki_horizontal")] = -1.0
+    kd_east: Annotated[float, Float("1", -1.0, 5.0,
+                                    "East velocity-error gain if >= 0; -1: kd_horizontal")] = -1.0
+    max_integral_horizontal_mps: Annotated[float, Float("m/s", 0.0, 10.0,
+                                                        "Clamp of each horizontal integral term")] = 2.0
+    integral_zone_horizontal_m: Annotated[float, Float("m", 0.0, 1000.0, "Each horizontal integral accumulates only while that axis's "
+                                                       "|error| is below this")] = 1.0
+    deck_velocity_feedforward: Annotated[bool, Bool("Feed the deck's horizontal velocity forward")] = True
+    deck_vd_feedforward: Annotated[bool, Bool("Feed the deck's heave rate forward when tracking the raw (unfiltered) deck")] = True
+    heave_lead_s: Annotated[float, Float("s", 0.0, 3.0, "Feed forward the deck's heave rate this far ahead (from DeckState's "
+                                         "forecast) to make up for the autopilot's velocity-loop lag; 0: the current rate")] = 0.6
     # output limits (thesis Table 6.7)
-    max_ascent_mps: Float("m/s", 0.1, 10.0, "Largest climb rate commanded") = 4.0
-    max_descent_mps: Float("m/s", 0.1, 10.0, "Largest descent rate commanded") = 2.5
-    max_horizontal_mps: Float("m/s", 0.1, 30.0, "Largest horizontal speed commanded (vector norm)") = 10.0
-    max_accel_alt_mps2: Float("m/s^2", 0.0, 20.0, "Vertical deceleration the approach is shaped for: the speed "
-                              "toward the reference is limited to sqrt(2 a |error|) (0: off)") = 0.6
-    max_accel_horizontal_mps2: Float("m/s^2", 0.0, 20.0, "Horizontal deceleration the approach is shaped for "
-                                     "(speed relative to the deck <= sqrt(2 a |error|); 0: off)") = 1.5
-    min_shaping_speed_mps: Float("m/s", 0.0, 5.0, "The approach-shaping limit never goes below this") = 0.3
+    max_ascent_mps: Annotated[float, Float("m/s", 0.1, 10.0, "Largest climb rate commanded")] = 4.0
+    max_descent_mps: Annotated[float, Float("m/s", 0.1, 10.0, "Largest descent rate commanded")] = 2.5
+    max_horizontal_mps: Annotated[float, Float("m/s", 0.1, 30.0,
+                                               "Largest horizontal speed commanded (vector norm)")] = 10.0
+    max_accel_alt_mps2: Annotated[float, Float("m/s^2", 0.0, 20.0, "Vertical deceleration the approach is shaped for: the speed "
+                                               "toward the reference is limited to sqrt(2 a |error|) (0: off)")] = 0.6
+    max_accel_horizontal_mps2: Annotated[float, Float("m/s^2", 0.0, 20.0, "Horizontal deceleration the approach is shaped for "
+                                                      "(speed relative to the deck <= sqrt(2 a |error|); 0: off)")] = 1.5
+    min_shaping_speed_mps: Annotated[float, Float("m/s", 0.0, 5.0,
+                                                  "The approach-shaping limit never goes below this")] = 0.3
     # heading
-    yaw_mode: Choice("Heading to hold: fixed (yaw_fixed_deg), ship (deck heading), hold (heading at engagement)",
-                     "fixed", "ship", "hold") = "fixed"
-    yaw_fixed_deg: Float("deg", -360.0, 360.0, "Heading held in yaw_mode fixed, NED, 0 = north") = 0.0
+    yaw_mode: Annotated[Literal["fixed", "ship", "hold"],
+                        Choice("Heading to hold: fixed (yaw_fixed_deg), ship (deck heading), hold (heading at engagement)")] = "fixed"
+    yaw_fixed_deg: Annotated[float, Float("deg", -360.0, 360.0,
+                                          "Heading held in yaw_mode fixed, NED, 0 = north")] = 0.0
     # freshness and safety
-    fsm_timeout_s: Float("s", 0.05, 10.0, "FsmState older than this: hold the height above the deck, no descent") = 0.5
-    deck_timeout_s: Float("s", 0.05, 10.0, "DeckState older than this (or invalid): hold altitude, no descent") = 0.5
-    rtk_timeout_s: Float("s", 0.05, 10.0, "Vehicle RTK older than this: fall back to autopilot odometry") = 0.5
-    odometry_timeout_s: Float("s", 0.05, 10.0, "Autopilot odometry older than this is not used") = 0.5
-    min_vehicle_fix: Choice("Worst vehicle RTK fix used as the primary position", "fix", "float") = "fix"
-    deck_loss_follow_s: Float("s", 0.0, 60.0, "After losing the deck, follow its last velocity this long") = 5.0
-    offset_time_constant_s: Float("s", 0.0, 600.0, "Smoothing of the RTK - autopilot local NED offset "
-                                  "(0: take each new estimate)") = 5.0
-    max_dt_s: Float("s", 0.01, 2.0, "Longest step integrated by the PID (longer gaps are clamped)") = 0.2
+    fsm_timeout_s: Annotated[float, Float("s", 0.05, 10.0,
+                                          "FsmState older than this: hold the height above the deck, no descent")] = 0.5
+    deck_timeout_s: Annotated[float, Float("s", 0.05, 10.0,
+                                           "DeckState older than this (or invalid): hold altitude, no descent")] = 0.5
+    rtk_timeout_s: Annotated[float, Float("s", 0.05, 10.0,
+                                          "Vehicle RTK older than this: fall back to autopilot odometry")] = 0.5
+    odometry_timeout_s: Annotated[float, Float("s", 0.05, 10.0,
+                                               "Autopilot odometry older than this is not used")] = 0.5
+    min_vehicle_fix: Annotated[Literal["fix", "float"],
+                               Choice("Worst vehicle RTK fix used as the primary position")] = "fix"
+    deck_loss_follow_s: Annotated[float, Float("s", 0.0, 60.0,
+                                               "After losing the deck, follow its last velocity this long")] = 5.0
+    offset_time_constant_s: Annotated[float, Float("s", 0.0, 600.0, "Smoothing of the RTK - autopilot local NED offset "
+                                                   "(0: take each new estimate)")] = 5.0
+    max_dt_s: Annotated[float, Float("s", 0.01, 2.0,
+                                     "Longest step integrated by the PID (longer gaps are clamped)")] = 0.2

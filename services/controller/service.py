@@ -6,13 +6,18 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable
 
-from deckland.shared import keys
-from deckland.shared.messages import AutopilotOdometry, DeckState, FsmState, RtkSolution
+from deckland.shared import graph, keys
+from deckland.shared.clocksync import ClockSyncCheck
 from deckland.shared.params import load
 from deckland.shared.service import Service, ServiceContext
 
 from .core import Controller, ControllerInputs
 from .params import ControllerParams
+
+#: its live parameters (the rest of its config table)
+PARAMS = ControllerParams
+#: keys of this service's config table besides its parameters (deckland.cli checks config files with it)
+CONFIG_OPTIONS = ("rover",)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -34,27 +39,23 @@ def build(ctx: ServiceContext) -> tuple[Service, Callable[[float], None]]:
     params = load(ControllerParams, config)  # ParamError -> clear message, exit 2
     svc = Service(ctx, params=params)
     core = Controller(params)
-    fsm = svc.subscribe(keys.fsm_state(v), FsmState)
-    deck = svc.subscribe(keys.platform_state(), DeckState)
-    rtk = svc.subscribe(keys.rtk_solution(rover), RtkSolution)
-    odo = svc.subscribe(keys.autopilot_odometry(v), AutopilotOdometry)
-    out = svc.publisher(keys.controller_command(v))
+    fsm = svc.subscribe(graph.FSM_STATE, vehicle=v)
+    deck = svc.subscribe(graph.DECK_STATE)
+    rtk = svc.subscribe(graph.RTK_SOLUTION, rover=rover)
+    odo = svc.subscribe(graph.AUTOPILOT_ODOMETRY, vehicle=v)
+    out = svc.publisher(graph.VELOCITY_COMMAND, vehicle=v)
     svc.on_params(core.set_params)
 
-    seen = {"rtk": 0, "warned_s": 0.0}
+    seen = {"rtk": 0}
+    clock = ClockSyncCheck(svc.log, "vehicle RTK epoch")
 
     def tick(now: float) -> None:
         p = core.params
         msg, recv = rtk.latest()
         if msg is not None and rtk.count != seen["rtk"]:
             seen["rtk"] = rtk.count
-            latency = recv - msg.sample_time_s
-            if latency < -0.1 or latency > p.rtk_timeout_s:
+            if clock.check(msg.sample_time_s, recv, p.rtk_timeout_s):
                 svc.counters["latency_out_of_range"] += 1
-                if recv - seen["warned_s"] > 10.0:
-                    seen["warned_s"] = recv
-                    svc.log.warning("vehicle RTK epoch %.3f s %s its arrival: is this computer's clock synchronised "
-                                    "to GNSS/UTC (chrony, PPS)?", abs(latency), "before" if latency > 0 else "after")
         # also drop by local receive time (the core checks the messages' own times)
         inputs = ControllerInputs(fsm=fsm.get(now, p.fsm_timeout_s), deck=deck.get(now, p.deck_timeout_s),
                                   rtk=rtk.get(now, p.rtk_timeout_s), odometry=odo.get(now, p.odometry_timeout_s))
@@ -70,4 +71,5 @@ def build(ctx: ServiceContext) -> tuple[Service, Callable[[float], None]]:
 
 def run(ctx: ServiceContext) -> int:
     svc, tick = build(ctx)
-    return svc.run(tick, rate_hz=svc.params.rate_hz)
+    rc: int = svc.run(tick, rate_hz=svc.params.rate_hz)
+    return rc

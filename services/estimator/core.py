@@ -14,7 +14,9 @@ Models
   stationary sigma matches the running heave sigma (``q = 4 zeta w0^3 sigma^2``). ``w0`` is estimated online from the
   heave estimate's zero crossings (hysteresis band, interpolated crossing times, smoothed half periods). The filter's
   state is predicted to ``now`` with the same model, so ``down_m``/``vd_mps`` have no lag, and the oscillator's free
-  response gives ``forecast_down_m`` (the deck's predicted down every 0.25 s for 6 s).
+  response gives ``forecast_down_m`` (the deck's predicted down every 0.25 s for 6 s) with ``forecast_model``
+  "oscillator"; with "ar" (default) an autoregressive model fitted online to the measured down gives it
+  (:mod:`forecast`), with its standard deviation in ``forecast_sigma_m``, the oscillator until the first fit.
 - The thesis's reference, ``down_filtered_m``: first-order low-pass ``1/(T s + 1)`` on the measured deck down,
   discretised exactly for a zero-order-held input (``alpha = 1 - exp(-dt/T)``).
 
@@ -31,11 +33,10 @@ import math
 
 import numpy as np
 from deckland.shared.messages import DECK_FORECAST_LEN, DECK_FORECAST_STEP_S, DeckState, RtkFix, RtkSolution
+from deckland.shared.rtk import fix_at_least
 
+from .forecast import ArHeaveForecaster
 from .params import EstimatorParams
-
-#: higher = better
-FIX_RANK: dict[str, int] = {"fix": 6, "float": 5, "ppp": 4, "dgps": 3, "sbas": 2, "single": 1, "dr": 0, "none": -1}
 
 
 class FirstOrderLowPass:
@@ -98,15 +99,15 @@ _H_DOWN = np.array([[1.0, -1.0, 0.0]])
 class _Kalman:
     """Minimal linear Kalman filter with per-component innovation gating."""
 
-    def __init__(self, x: np.ndarray, p: np.ndarray) -> None:
-        self.x = x.astype(float)
-        self.p = p.astype(float)
+    def __init__(self, x: np.ndarray, p: np.ndarray, share: bool = False) -> None:
+        # share: take the arrays as they are (the operations below never modify arrays in place); a plain
+        # constructor rather than ``__new__`` so that the class compiles (deckland/speedups.py)
+        self.x = x if share else x.astype(float)
+        self.p = p if share else p.astype(float)
 
     def copy(self) -> _Kalman:
-        """A filter with the same state (the operations below never modify arrays in place: no copy needed)."""
-        k = _Kalman.__new__(_Kalman)
-        k.x, k.p = self.x, self.p
-        return k
+        """A filter with the same state (no array copied: see ``share``)."""
+        return _Kalman(self.x, self.p, True)
 
     def predict(self, f: np.ndarray, q: np.ndarray) -> None:
         self.x = f @ self.x
@@ -194,6 +195,12 @@ class PlatformEstimator:
         self._heading = 0.0
         self._gated_in_row = 0
         self._since_init_s = 0.0
+        self._ar = self._make_ar(params)
+
+    @staticmethod
+    def _make_ar(p: EstimatorParams) -> ArHeaveForecaster:
+        return ArHeaveForecaster(p.ar_rate_hz, p.ar_order, p.ar_window_s, p.ar_min_window_s, p.ar_refit_s,
+                                 p.ar_ridge, p.ar_sigma_scale)
 
     # ------------------------------------------------------------------ parameters
     def set_params(self, params: EstimatorParams) -> None:
@@ -204,6 +211,12 @@ class PlatformEstimator:
         f.gain, f.hysteresis_m = params.heave_period_gain, params.heave_hysteresis_m
         f.band_sigmas = params.heave_hysteresis_sigmas
         f.period_s = min(max(f.period_s, f.period_min_s), f.period_max_s)
+        ar = self._ar
+        if (ar.rate_hz, ar.order, ar.window_s) != (params.ar_rate_hz, params.ar_order, params.ar_window_s):
+            self._ar = self._make_ar(params)  # a new grid or order: start the model again
+        else:
+            ar.min_window_s, ar.refit_s = params.ar_min_window_s, params.ar_refit_s
+            ar.ridge, ar.sigma_scale = params.ar_ridge, params.ar_sigma_scale
 
     # ------------------------------------------------------------------ model
     @property
@@ -244,6 +257,7 @@ class PlatformEstimator:
                           np.diag([sig**2, sig**2, (sig * self._freq.w0_radps) ** 2 + 0.1]))
         self._lp.reset(s.down_m)
         self._freq.reset()
+        self._ar.reset()
         self._gated_in_row = 0
         self._since_init_s = 0.0
         self.counters["reinit"] += 1
@@ -273,24 +287,25 @@ class PlatformEstimator:
         sd_d = max(s.sd_down_m, p.sd_floor_m)
         vel = s.has_velocity and p.use_rtk_velocity
         sd_vel = max(s.sd_vel_mps, p.sd_vel_floor_mps)
-        # horizontal measurement
+        # horizontal measurement (the noise matrices written out: np.diag's Python wrapper costs more than they do)
         if vel:
             h_h = _H_POS_VEL
             z_h = np.array([s.north_m, s.east_m, s.vn_mps, s.ve_mps])
-            r_h = np.diag([sd_n**2, sd_e**2, sd_vel**2, sd_vel**2])
+            vv = sd_vel**2
+            r_h = np.array([[sd_n**2, 0.0, 0.0, 0.0], [0.0, sd_e**2, 0.0, 0.0], [0.0, 0.0, vv, 0.0], [0.0, 0.0, 0.0, vv]])
         else:
             h_h = _H_POS
             z_h = np.array([s.north_m, s.east_m])
-            r_h = np.diag([sd_n**2, sd_e**2])
+            r_h = np.array([[sd_n**2, 0.0], [0.0, sd_e**2]])
         # vertical measurement: down = mean - heave ; vd = -heave_rate
         if vel:
             h_v = _H_DOWN_VD
             z_v = np.array([s.down_m, s.vd_mps])
-            r_v = np.diag([sd_d**2, sd_vel**2])
+            r_v = np.array([[sd_d**2, 0.0], [0.0, sd_vel**2]])
         else:
             h_v = _H_DOWN
             z_v = np.array([s.down_m])
-            r_v = np.diag([sd_d**2])
+            r_v = np.array([[sd_d**2]])
         nu_h, s_h = hk.innovation(h_h, z_h, r_h)
         nu_v, s_v = vk.innovation(h_v, z_v, r_v)
         # gate on the positions (the first 2 horizontal components and the first vertical one)
@@ -322,6 +337,8 @@ class PlatformEstimator:
             self._heave_var = max(self._heave_var + a * (heave * heave - self._heave_var), 1e-12)
             self._freq.update(s.sample_time_s, heave, self.heave_sigma_m)
         self._last_meas_down = s.down_m
+        if p.forecast_model == "ar":
+            self._ar.add(s.sample_time_s, s.down_m)
         self._t = s.sample_time_s
         self._last_fix = s.fix
         self.counters["accepted"] += 1
@@ -360,17 +377,55 @@ class PlatformEstimator:
         # thesis filter predicted to now with the last measurement held
         lp_y = self._lp.y if self._lp.y is not None else self._last_meas_down
         down_filtered = lp_y + self._lp.alpha(max(age, 0.0)) * (self._last_meas_down - lp_y)
-        # forecast from the oscillator's free response (the mean held)
-        (a, b), (c, d) = self._forecast_step(self._freq.w0_radps, p.heave_damping)
-        h, hr = heave, heave_rate
-        forecast = []
-        for _ in range(DECK_FORECAST_LEN):
-            forecast.append(mean - h)
-            h, hr = a * h + b * hr, c * h + d * hr
-        valid = age <= p.stale_after_s and FIX_RANK[self._last_fix] >= FIX_RANK[p.min_fix]
+        forecast, forecast_sigma = self._forecast(now, mean, heave, heave_rate, DECK_FORECAST_STEP_S,
+                                                  DECK_FORECAST_LEN)
+        valid = age <= p.stale_after_s and fix_at_least(self._last_fix, p.min_fix)
         return DeckState(
             stamp_s=now, sample_time_s=now, valid=valid, north_m=n, east_m=e, down_m=mean - heave,
             vn_mps=vn, ve_mps=ve, vd_mps=-heave_rate, down_filtered_m=down_filtered, mean_down_m=mean,
             heave_up_m=heave, heave_sigma_m=self.heave_sigma_m, heading_rad=self._heading, speed_mps=speed,
             forecast_step_s=DECK_FORECAST_STEP_S, forecast_down_m=forecast, rtk_fix=self._last_fix,
-            rtk_age_s=max(age, 0.0), sd_pos_m=math.sqrt(max(0.5 * (var_n + var_e), 0.0)))
+            rtk_age_s=max(age, 0.0), sd_pos_m=math.sqrt(max(0.5 * (var_n + var_e), 0.0)),
+            forecast_sigma_m=forecast_sigma)
+
+    def _forecast(self, now: float, mean: float, heave: float, heave_rate: float, step_s: float,
+                  n: int) -> tuple[list[float], list[float]]:
+        """The deck's predicted down at ``now + k step_s`` (k < n) and its standard deviation (empty: unknown),
+        from the heave (and rate) predicted to ``now``: the AR model blended into the Kalman estimate, or the
+        oscillator's free response (the mean held)."""
+        p = self.params
+        osc = self._oscillator_forecast(mean, heave, heave_rate, step_s, n)
+        if p.forecast_model == "ar":
+            ar = self._ar.forecast(now, step_s, n)
+            if ar is not None:
+                downs, sigmas = ar
+                blend = p.ar_blend_s
+                out = []
+                for k, (d, o) in enumerate(zip(downs, osc, strict=True)):
+                    w = math.exp(-k * step_s / blend)
+                    out.append(w * o + (1.0 - w) * d)
+                return out, [min(sg, 1.0e5) for sg in sigmas]
+        return osc, []
+
+    def _oscillator_forecast(self, mean: float, heave: float, heave_rate: float, step_s: float,
+                             n: int) -> list[float]:
+        p = self.params
+        if step_s == DECK_FORECAST_STEP_S:
+            (a, b), (c, d) = self._forecast_step(self._freq.w0_radps, p.heave_damping)
+        else:
+            (a, b), (c, d) = _oscillator_transition(self._freq.w0_radps, p.heave_damping, step_s)
+        h, hr = heave, heave_rate
+        forecast = []
+        for _ in range(n):
+            forecast.append(mean - h)
+            h, hr = a * h + b * hr, c * h + d * hr
+        return forecast
+
+    def forecast(self, now: float, step_s: float, n: int) -> tuple[list[float], list[float]]:
+        """The forecast of :meth:`step` at any spacing and length (benches; no state change)."""
+        if self._v is None or self._t is None:
+            return [], []
+        horizon = min(max(now - self._t, 0.0), self.params.max_predict_s)
+        (a, b), (c, d) = _oscillator_transition(self._freq.w0_radps, self.params.heave_damping, horizon)
+        mean, v1, v2 = self._v.x.tolist()
+        return self._forecast(now, mean, a * v1 + b * v2, c * v1 + d * v2, step_s, n)

@@ -6,8 +6,8 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable
 
-from deckland.shared import keys
-from deckland.shared.messages import RtkSolution
+from deckland.shared import graph, keys
+from deckland.shared.clocksync import ClockSyncCheck
 from deckland.shared.params import load
 from deckland.shared.service import Service, ServiceContext
 
@@ -17,13 +17,20 @@ from .params import EstimatorParams
 DEFAULT_ROVER = keys.PLATFORM
 
 
+#: its live parameters (the rest of its config table)
+PARAMS = EstimatorParams
+#: keys of this service's config table besides its parameters (deckland.cli checks config files with it)
+CONFIG_OPTIONS = ("rover",)
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rover", default=None,
                    help=f"RTK rover name of the deck antenna (default: config key `rover`, else {DEFAULT_ROVER})")
 
 
 def scope(args: argparse.Namespace, vehicle: str) -> str:
-    return keys.PLATFORM
+    platform: str = keys.PLATFORM
+    return platform
 
 
 def build(ctx: ServiceContext) -> tuple[Service, Callable[[float], None]]:
@@ -35,23 +42,17 @@ def build(ctx: ServiceContext) -> tuple[Service, Callable[[float], None]]:
     params = load(EstimatorParams, config)  # ParamError -> clear message, exit 2
     svc = Service(ctx, params=params)
     core = PlatformEstimator(params)
-    solutions = svc.subscribe_queue(keys.rtk_solution(rover), RtkSolution)
-    out = svc.publisher(keys.platform_state())
+    solutions = svc.subscribe_queue(graph.RTK_SOLUTION, rover=rover)
+    out = svc.publisher(graph.DECK_STATE)
     svc.on_params(core.set_params)
     svc.log.info("estimating the deck from rover %r (%s)", rover, keys.rtk_solution(rover))
 
-    last_clock_warn = [0.0]
+    clock = ClockSyncCheck(svc.log, "platform RTK epoch")
 
     def tick(now: float) -> None:
         for sol, recv in solutions.drain():
-            latency = recv - sol.sample_time_s
-            if latency < -0.1 or latency > core.params.stale_after_s:
+            if clock.check(sol.sample_time_s, recv, core.params.stale_after_s):
                 svc.counters["latency_out_of_range"] += 1
-                if recv - last_clock_warn[0] > 10.0:
-                    last_clock_warn[0] = recv
-                    svc.log.warning("platform RTK epoch %.3f s %s its arrival: is this computer's clock synchronised "
-                                    "to GNSS/UTC (chrony, PPS)?", abs(latency),
-                                    "before" if latency > 0 else "after")
             core.update(sol)
         for name, count in core.counters.items():
             svc.counters[name] = count
@@ -72,4 +73,5 @@ def build(ctx: ServiceContext) -> tuple[Service, Callable[[float], None]]:
 
 def run(ctx: ServiceContext) -> int:
     svc, tick = build(ctx)
-    return svc.run(tick, rate_hz=svc.params.rate_hz)
+    rc: int = svc.run(tick, rate_hz=svc.params.rate_hz)
+    return rc

@@ -24,6 +24,12 @@ as ``deck.sample_time_s`` on the airborne computer). Neither does I/O or reads a
   speed gets a margin growing with the time to contact (``forecast_error_growth_1ps`` x horizon x the deck's
   heave-rate sigma: the forecast's error grows with its horizon), and the contact must come within
   ``max_contact_in_s`` and inside the forecast (a calm deck is taken as still after the forecast's end).
+  With ``quiescent_window`` (:func:`quiescent_window`) the push must also fall into a predicted quiescent period: from
+  its start to ``contact_margin_s`` after the contact the deck's heave rate stays within
+  ``quiescent_max_heave_rate_mps`` (STANAG 4154: 1.0 m/s) and its acceleration within
+  ``quiescent_max_heave_accel_mps2`` (what the vehicle can follow), each widened by the forecast's uncertainty band
+  (``forecast_sigma_m`` x the heave's angular frequency x ``quiescent_sigma_gain``). The FSM asks the same question
+  again during TOUCHDOWN (:meth:`PredictivePermission.window_open`) and goes around when the window closes.
 """
 
 from __future__ import annotations
@@ -46,7 +52,8 @@ def deck_heave_sigma_m(deck: DeckState | None) -> float | None:
     if len(fc) >= 2:
         m = sum(fc) / len(fc)
         sd = math.sqrt(sum([(x - m) ** 2 for x in fc]) / len(fc))
-    return max(deck.heave_sigma_m, sd)
+    sigma: float = max(deck.heave_sigma_m, sd)
+    return sigma
 
 
 def touchdown_rate_mps(params: FsmParams, deck: DeckState | None) -> float:
@@ -54,15 +61,63 @@ def touchdown_rate_mps(params: FsmParams, deck: DeckState | None) -> float:
     gentle on a calm deck (``touchdown_descent_calm_mps``, never above ``touchdown_descent_mps``), fast on a rough
     one (``touchdown_descent_mps``: a short push that the forecast can time), linear in between; no deck: the rough
     rate."""
-    rough = params.touchdown_descent_mps
-    calm = min(params.touchdown_descent_calm_mps, rough)
+    rough: float = params.touchdown_descent_mps
+    calm: float = min(params.touchdown_descent_calm_mps, rough)
     sigma = deck_heave_sigma_m(deck)
-    lo, hi = params.calm_heave_sigma_m, params.rough_heave_sigma_m
+    lo: float = params.calm_heave_sigma_m
+    hi: float = params.rough_heave_sigma_m
     if sigma is None or sigma >= hi:
         return rough
     if sigma <= lo:
         return calm
     return calm + (rough - calm) * (sigma - lo) / (hi - lo)
+
+
+def forecast_omega_radps(fc: list[float], dt: float) -> float:
+    """The forecast's angular frequency, rms acceleration / rms rate (0.3..3 rad/s; 0.8 for a flat forecast)."""
+    n = len(fc) - 1
+    if n < 2 or dt <= 0.0:
+        return 0.8
+    slopes = [(fc[k + 1] - fc[k]) / dt for k in range(n)]
+    rms_rate = math.sqrt(sum([v * v for v in slopes]) / n)
+    rms_acc = math.sqrt(sum([((slopes[k + 1] - slopes[k]) / dt) ** 2 for k in range(n - 1)]) / (n - 1))
+    if rms_rate < 1e-6:
+        return 0.8
+    return min(max(rms_acc / rms_rate, 0.3), 3.0)
+
+
+def quiescent_window(params: FsmParams, deck: DeckState, t0_s: float, t1_s: float,
+                     tolerance: float = 1.0) -> tuple[bool, str]:
+    """Is ``[t0_s, t1_s]`` (seconds after ``deck.sample_time_s``) a quiescent period of the forecast: the deck's
+    |heave rate| + band <= ``quiescent_max_heave_rate_mps`` and |heave acceleration| + band * omega <=
+    ``quiescent_max_heave_accel_mps2`` throughout (band = ``forecast_sigma_m`` x omega x ``quiescent_sigma_gain``,
+    omega: :func:`forecast_omega_radps`), each limit times ``tolerance``. Checked up to the forecast's end (a longer push is
+    checked as far as it is forecast)."""
+    fc, dt, sg = deck.forecast_down_m, deck.forecast_step_s, deck.forecast_sigma_m
+    n_seg = len(fc) - 1
+    if n_seg < 1 or dt <= 0.0:
+        return False, "no deck forecast"
+    t1_s = min(t1_s, n_seg * dt)  # what the forecast shows (a gentle push may outlast it)
+    w = forecast_omega_radps(fc, dt)
+    g = params.quiescent_sigma_gain
+    k0 = max(int(t0_s / dt), 0)
+    k1 = min(int(math.ceil(t1_s / dt)), n_seg)
+    max_rate = max_acc = 0.0
+    prev: float | None = None
+    for k in range(k0, max(k1, k0 + 1)):
+        vd = (fc[k + 1] - fc[k]) / dt
+        band = g * w * (sg[k + 1] if k + 1 < len(sg) else 0.0)
+        max_rate = max(max_rate, abs(vd) + band)
+        if prev is not None:
+            max_acc = max(max_acc, abs(vd - prev) / dt + band * w)
+        prev = vd
+    lim_rate = params.quiescent_max_heave_rate_mps * tolerance
+    lim_acc = params.quiescent_max_heave_accel_mps2 * tolerance
+    if max_rate > lim_rate:
+        return False, f"no quiescent window: heave rate up to {max_rate:.2f} m/s > {lim_rate:.2f}"
+    if max_acc > lim_acc:
+        return False, f"no quiescent window: heave acceleration up to {max_acc:.2f} m/s^2 > {lim_acc:.2f}"
+    return True, f"quiescent: heave rate <= {max_rate:.2f} m/s, acceleration <= {max_acc:.2f} m/s^2"
 
 
 class PermissionPolicy(Protocol):
@@ -146,11 +201,90 @@ class PredictivePermission:
         self.detail = ""
         self.contact_in_s = self.closing_mps = self.max_rise_mps = None
 
+    def window_open(self, deck: DeckState | None, now: float, height_m: float, rate_mps: float) -> tuple[bool, str]:
+        """During the push: is the rest of it (``height_m`` above the deck at ``rate_mps`` relative to it, plus
+        ``contact_margin_s``) still a quiescent window of the newest forecast (:func:`quiescent_window`)?"""
+        if deck is None or not deck.valid:
+            return False, "no valid deck estimate"
+        t0 = max(0.0, now - deck.sample_time_s)
+        t1 = t0 + max(height_m, 0.0) / max(rate_mps, 1e-3) + self.p.contact_margin_s
+        return quiescent_window(self.p, deck, t0, t1, self.p.touchdown_window_tolerance)
+
+    def mean_push(self, deck: DeckState | None, now: float, height_m: float, vehicle_vd_mps: float,
+                  started: bool, tolerance: float = 1.0) -> tuple[bool, str]:
+        """The push from a hold over the filtered deck (``mean_push_rate_mps``): the vehicle descends at that fixed
+        earth-frame rate (reached at ``vehicle_max_accel_mps2`` from ``vehicle_vd_mps``, after ``decision_latency_s``
+        unless ``started``), not following the heave, until the forecast deck comes within
+        ``mean_push_sync_height_m``; from there it follows the deck, closing at ``mean_push_closing_mps``. Permitted
+        when that moment is inside the forecast and within ``max_contact_in_s`` and the rest of the push, to
+        ``contact_margin_s`` after the contact, is a quiescent window (:func:`quiescent_window`, limits times
+        ``tolerance``): in a heaving sea, a contact near a crest. With ``mean_push_sync_height_m`` 0 the fixed-rate
+        descent goes on to the contact, whose closing speed (rate plus the deck's rise, plus the forecast band
+        ``forecast_sigma_m`` x omega x ``quiescent_sigma_gain``) must stay within ``max_closing_speed_mps`` x
+        ``tolerance``. Sets ``contact_in_s`` and ``closing_mps``."""
+        p = self.p
+        self.contact_in_s = self.closing_mps = None
+        if deck is None or not deck.valid:
+            return False, "no valid deck estimate"
+        fc, dt, sg = deck.forecast_down_m, deck.forecast_step_s, deck.forecast_sigma_m
+        n_seg = len(fc) - 1
+        if n_seg < 2 or dt <= 0.0:
+            return False, "no deck forecast"
+        t0 = max(0.0, now - deck.sample_time_s)
+        if t0 > p.max_forecast_latency_s:
+            return False, f"forecast {t0:.2f} s old"
+        rate, sync = p.mean_push_rate_mps, p.mean_push_sync_height_m
+        t_push = t0 if started else t0 + p.decision_latency_s
+        veh = deck.down_m - height_m  # the vehicle's down now (the forecast starts at deck.down_m)
+        v = vehicle_vd_mps
+        h = 0.05
+        t = t0
+        t_end = min(n_seg * dt, t0 + p.max_contact_in_s)
+        while t < t_end:
+            k = min(int(t / dt), n_seg - 1)
+            deck_vd = (fc[k + 1] - fc[k]) / dt
+            deck_down = fc[k] + deck_vd * (t - k * dt)
+            if veh >= deck_down - sync:
+                if sync > 0.0:
+                    close = max(p.mean_push_closing_mps, 0.05)
+                    t_c = t + sync / close
+                    self.contact_in_s, self.closing_mps = t_c - t0, close
+                    ok, why = quiescent_window(p, deck, t, t_c + p.contact_margin_s, tolerance)
+                    return ok, f"push at {rate:.2f} m/s, within {sync:.1f} m in {t - t0:.1f} s: {why}"
+                band = p.quiescent_sigma_gain * forecast_omega_radps(fc, dt) * (sg[k + 1] if k + 1 < len(sg) else 0.0)
+                closing = v - deck_vd
+                self.contact_in_s, self.closing_mps = t - t0, closing
+                lim = p.max_closing_speed_mps * tolerance
+                if closing + band > lim:
+                    return False, (f"push at {rate:.2f} m/s: contact in {t - t0:.1f} s at {closing:.2f} "
+                                   f"(+{band:.2f} band) m/s > {lim:.2f}")
+                return True, f"push at {rate:.2f} m/s: contact in {t - t0:.1f} s at {closing:.2f} (+{band:.2f}) m/s"
+            target = rate if t >= t_push else vehicle_vd_mps
+            dv = max(-p.vehicle_max_accel_mps2 * h, min(p.vehicle_max_accel_mps2 * h, target - v))
+            veh += (v + 0.5 * dv) * h
+            v += dv
+            t += h
+        return False, f"push at {rate:.2f} m/s: the deck not within reach in the {t_end - t0:.1f} s forecast"
+
     def step(self, deck: DeckState | None, now: float, height_m: float | None = None,
-             vehicle_vd_mps: float | None = None) -> bool:
+             vehicle_vd_mps: float | None = None, hold_m: float | None = None) -> bool:
         """``height_m``/``vehicle_vd_mps``: the vehicle's measured height above the deck and down velocity (NED),
         used by the vehicle response model (``vehicle_response_model``); None: the hold height and the deck's
-        velocity times ``deck_tracking_fraction``."""
+        velocity times ``deck_tracking_fraction``. ``hold_m``: the FINAL hold height the push starts from (None:
+        ``small_cylinder_bottom_m``)."""
+        ok = self._step(deck, now, height_m, vehicle_vd_mps, hold_m)
+        if ok and self.p.quiescent_window and deck is not None and self.contact_in_s is not None:
+            t0 = max(0.0, now - deck.sample_time_s)
+            t_push = t0 + self.p.decision_latency_s
+            quiet, why = quiescent_window(self.p, deck, t_push, t0 + self.contact_in_s + self.p.contact_margin_s)
+            if not quiet:
+                self.detail = why
+                return False
+            self.detail += f"; {why}"
+        return ok
+
+    def _step(self, deck: DeckState | None, now: float, height_m: float | None, vehicle_vd_mps: float | None,
+              hold_m: float | None) -> bool:
         self.contact_in_s = self.closing_mps = self.max_rise_mps = None
         if deck is None or not deck.valid:
             self.detail = "no valid deck estimate"
@@ -173,10 +307,11 @@ class PredictivePermission:
         rate = touchdown_rate_mps(self.p, deck)
         self._deck = deck
         if self.p.vehicle_response_model:
-            return self._step_response(fc, dt, max(0.0, age_s), t, height_m, vehicle_vd_mps, rate)
+            return self._step_response(fc, dt, max(0.0, age_s), t, height_m if height_m is not None else hold_m,
+                                       vehicle_vd_mps, rate)
         # The forecast is linear between samples: the deck's down velocity is constant on each segment, so is the
         # vehicle's, and the gap (height above the deck) is linear: contact is solved exactly per segment.
-        gap = self.p.small_cylinder_bottom_m
+        gap = self.p.small_cylinder_bottom_m if hold_m is None else hold_m
         k = int(t / dt)
         max_rise = 0.0
         contact_t: float | None = None

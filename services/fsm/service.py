@@ -13,16 +13,10 @@ import argparse
 import os
 import time
 from collections.abc import Callable
+from typing import Any
 
-from deckland.shared import keys
-from deckland.shared.messages import (
-    AutopilotOdometry,
-    AutopilotStatus,
-    CommandResult,
-    DeckState,
-    OperatorCommand,
-    RtkSolution,
-)
+from deckland.shared import graph, keys
+from deckland.shared.messages import HealthStatus
 from deckland.shared.params import load
 from deckland.shared.service import Service, ServiceContext
 
@@ -31,6 +25,12 @@ from .params import FsmParams
 
 #: the core steps at this rate (commands are acted on within one period); FsmState goes out at publish_rate_hz
 LOOP_HZ = 50.0
+
+
+#: its live parameters (the rest of its config table)
+PARAMS = FsmParams
+#: keys of this service's config table besides its parameters (deckland.cli checks config files with it)
+CONFIG_OPTIONS = ("rover",)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -52,18 +52,19 @@ def build(ctx: ServiceContext) -> tuple[Service, Callable[[float], None], Landin
     params = load(FsmParams, config)  # ParamError -> clear message, exit 2
     svc = Service(ctx, params=params)
     core = LandingFsm(params, id_prefix=f"fsm-{v}-{os.getpid()}-{int(time.time())}")
-    deck = svc.subscribe(keys.platform_state(), DeckState)
-    rtk = svc.subscribe(keys.rtk_solution(rover), RtkSolution)
-    odo = svc.subscribe(keys.autopilot_odometry(v), AutopilotOdometry)
-    status = svc.subscribe(keys.autopilot_status(v), AutopilotStatus)
-    commands = svc.subscribe_queue(keys.fsm_command(v), OperatorCommand)
-    ap_results = svc.subscribe_queue(keys.autopilot_command_result(v), CommandResult)
-    state_pub = svc.publisher(keys.fsm_state(v))
-    ap_pub = svc.publisher(keys.autopilot_command(v))
-    result_pub = svc.publisher(keys.fsm_command_result(v))
+    deck = svc.subscribe(graph.DECK_STATE)
+    rtk = svc.subscribe(graph.RTK_SOLUTION, rover=rover)
+    odo = svc.subscribe(graph.AUTOPILOT_ODOMETRY, vehicle=v)
+    status = svc.subscribe(graph.AUTOPILOT_STATUS, vehicle=v)
+    commands = svc.subscribe_queue(graph.FSM_COMMAND, vehicle=v)
+    ap_results = svc.subscribe_queue(graph.AUTOPILOT_COMMAND_RESULT, vehicle=v)
+    ap_params = svc.subscribe(graph.AUTOPILOT_PARAMS, vehicle=v)
+    peers = svc.watch_alive(v, graph.NODE_BY_NAME["fsm"].watches)
+    state_pub = svc.publisher(graph.FSM_STATE, vehicle=v)
+    ap_pub = svc.publisher(graph.AUTOPILOT_COMMAND, vehicle=v)
+    result_pub = svc.publisher(graph.FSM_COMMAND_RESULT, vehicle=v)
     svc.on_params(core.set_params)
-    next_pub = [0.0]
-    last_status: list = [None, 0.0]
+    last_status: list[Any] = [None, 0.0]
 
     def tick(now: float) -> None:
         d, d_s = deck.latest()
@@ -75,7 +76,8 @@ def build(ctx: ServiceContext) -> tuple[Service, Callable[[float], None], Landin
             svc.log.info("operator command %s %s from %s", c.id, c.command, c.source)
         inputs = FsmInputs(deck=d, deck_recv_s=d_s, vehicle=r, vehicle_recv_s=r_s, odometry=o, odometry_recv_s=o_s,
                            status=s, status_recv_s=s_s, commands=cmds,
-                           autopilot_results=[x for x, _ in ap_results.drain()])
+                           autopilot_results=[x for x, _ in ap_results.drain()], peers_alive=peers.snapshot(),
+                           autopilot_params=ap_params.latest()[0])
         out = core.step(inputs, now)
         for cmd in out.autopilot_commands:
             svc.log.info("autopilot command %s: %s %s", cmd.id, cmd.action, cmd.mode or "")
@@ -89,13 +91,9 @@ def build(ctx: ServiceContext) -> tuple[Service, Callable[[float], None], Landin
         for tr in out.transitions:
             svc.counters["transitions"] += 1
             svc.log.info("%s -> %s: %s", tr.from_state.value, tr.to_state.value, tr.reason)
-        period = 1.0 / core.p.publish_rate_hz
-        if out.transitions or now >= next_pub[0]:
-            state_pub.put(out.state)  # a transition goes out at once
-            if now >= next_pub[0]:
-                # a fixed schedule keeps the average rate exact although the loop rate is not a multiple of it
-                next_pub[0] = next_pub[0] + period if now - next_pub[0] < period else now + period
-        health = "ok" if out.state.data_ok or out.state.state in ("IDLE", "LANDED") else "degraded"
+        if out.publish:  # publish_rate_hz, and at once on a transition (the core's PublishSchedule)
+            state_pub.put(out.state)
+        health: HealthStatus = "ok" if out.state.data_ok or out.state.state in ("IDLE", "LANDED") else "degraded"
         if (health, out.state.state) != last_status[0] or now - last_status[1] > 5.0:
             last_status[:] = [(health, out.state.state), now]
             why = out.state.reason if health == "ok" else core.health.why()
@@ -106,4 +104,5 @@ def build(ctx: ServiceContext) -> tuple[Service, Callable[[float], None], Landin
 
 def run(ctx: ServiceContext) -> int:
     svc, tick, _core = build(ctx)
-    return svc.run(tick, rate_hz=LOOP_HZ)
+    rc: int = svc.run(tick, rate_hz=LOOP_HZ)
+    return rc

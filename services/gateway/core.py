@@ -21,12 +21,24 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
-from deckland.shared.messages import AutopilotCommand, AutopilotStatus, CommandResult, VelocityCommand
+from deckland.shared.angles import wrap_pi
+from deckland.shared.messages import (
+    GROUNDSTATION_SOURCE,
+    AutopilotCommand,
+    AutopilotParams,
+    AutopilotStatus,
+    CommandResult,
+    VelocityCommand,
+    force_disarm_confirmation,
+)
 
 from . import ardupilot as ap
+from .ap_params import Limits, ParamReader, ParamValueIn, SendParamRequestRead, check
 from .params import GatewayParams
 
 SERVICE_NAME = "mavlink-gateway"
+#: the hold reason when the controller's process died (its liveliness token went): climb out at once
+CONTROLLER_GONE = "controller gone (its liveliness token went)"
 
 # ----------------------------------------------------------------------------------------------------------
 # Inputs: events from the autopilot link (made by mavcodec from MAVLink messages, or by tests)
@@ -96,7 +108,7 @@ class GlobalPositionIn:
 
 
 AutopilotEvent = (LinkEvent | HeartbeatIn | CommandAckIn | StatusTextIn | SysStatusIn | ExtendedSysStateIn
-                  | GlobalPositionIn)
+                  | GlobalPositionIn | ParamValueIn)
 
 
 @dataclass
@@ -109,6 +121,8 @@ class Inputs:
     velocity_recv_s: float = 0.0  # local receive time of ``velocity``
     velocity_count: int = 0  # how many VelocityCommands were received so far (detects a new one)
     yaw_rad: float | None = None  # latest ATTITUDE yaw of the vehicle, NED (None: unknown)
+    down_m: float | None = None  # latest LOCAL_POSITION_NED z: down from the EKF origin, m (None: unknown)
+    controller_gone: bool = False  # the controller's liveliness token went (its process died); back when restarted
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -143,7 +157,7 @@ class SendSetpoint:
     hold: bool = False  # a zero-velocity hold, not a forwarded controller command
 
 
-MavOut = SendHeartbeat | SendCommandLong | SendSetpoint
+MavOut = SendHeartbeat | SendCommandLong | SendSetpoint | SendParamRequestRead
 
 
 @dataclass
@@ -151,6 +165,7 @@ class Outputs:
     mavlink: list[MavOut] = field(default_factory=list)
     results: list[CommandResult] = field(default_factory=list)
     status: AutopilotStatus | None = None  # when a status publication is due
+    params: AutopilotParams | None = None  # the autopilot's landing parameters, when a publication is due
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -170,11 +185,6 @@ def clamp_velocity(vn: float, ve: float, vd: float, p: GatewayParams) -> tuple[f
     elif vd < -p.max_ascent_speed_mps:
         vd, clamped = -p.max_ascent_speed_mps, True
     return vn, ve, vd, clamped
-
-
-def wrap_pi(a: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def command_for(cmd: AutopilotCommand, p: GatewayParams) -> tuple[int, tuple[float, ...]] | str:
@@ -274,6 +284,12 @@ class GatewayCore:
         self._hold_until_s = -math.inf
         self._hold_yaw_rad = 0.0
         self._holding = False
+        self._climbing = False  # the climb-out of a low hold (controller commands stopped)
+        self._last_down_m: float | None = None
+        # the autopilot parameters the landing depends on (ap_params.py)
+        self.ap_params = ParamReader()
+        self._params_for: tuple[int, int, int] | None = None  # (generation, sysid, compid) read from
+        self._next_params_s = -math.inf
 
     # ------------------------------------------------------------------ public
     @property
@@ -284,6 +300,10 @@ class GatewayCore:
     @property
     def holding(self) -> bool:
         return self._holding
+
+    @property
+    def climbing(self) -> bool:
+        return self._climbing
 
     def set_params(self, params: GatewayParams) -> None:
         old = self.p
@@ -308,9 +328,12 @@ class GatewayCore:
             self._started_s = now
         if inp.yaw_rad is not None and math.isfinite(inp.yaw_rad):
             self._last_yaw_rad = inp.yaw_rad
+        if inp.down_m is not None and math.isfinite(inp.down_m):
+            self._last_down_m = inp.down_m
         for ev in inp.events:
             self._on_event(ev, now)
         self._maybe_request_intervals(now)
+        self._read_params(now, out)
         for cmd in inp.commands:
             self._on_command(cmd, now, out)
         self._service_commands(now, out)
@@ -355,7 +378,7 @@ class GatewayCore:
 
     # ------------------------------------------------------------------ events
     def _from_target(self, ev: HeartbeatIn | CommandAckIn | StatusTextIn | SysStatusIn | ExtendedSysStateIn
-                     | GlobalPositionIn) -> bool:
+                     | GlobalPositionIn | ParamValueIn) -> bool:
         return self.ap is not None and ev.sysid == self.ap.sysid and ev.compid == self.ap.compid
 
     def _on_event(self, ev: AutopilotEvent, now: float) -> None:
@@ -382,8 +405,9 @@ class GatewayCore:
                 return
             if math.isfinite(self.ap.last_heartbeat_s) and now - self.ap.last_heartbeat_s > self.p.link_timeout_s:
                 # HEARTBEATs are back after a gap (autopilot reboot on a serial/UDP link that stayed up):
-                # its message intervals are back to the defaults, ask again
+                # its message intervals are back to the defaults, ask again (and read its parameters again)
                 self._intervals_dirty = True
+                self._params_for = None
                 self.counters["autopilot_heartbeat_resumed"] += 1
             self.ap.last_heartbeat_s = now
             self.ap.custom_mode = ev.custom_mode
@@ -404,6 +428,9 @@ class GatewayCore:
             self.ap.voltage_v, self.ap.remaining_pct = ev.voltage_v, ev.remaining_pct
         elif isinstance(ev, ExtendedSysStateIn):
             self.ap.landed_state = ev.landed_state
+        elif isinstance(ev, ParamValueIn):
+            if self.ap_params.on_value(ev):
+                self.counters["param_values"] += 1
         elif isinstance(ev, GlobalPositionIn):
             self.ap.lat_deg, self.ap.lon_deg = ev.lat_deg, ev.lon_deg
             self.ap.alt_amsl_m, self.ap.relative_alt_m = ev.alt_amsl_m, ev.relative_alt_m
@@ -443,6 +470,14 @@ class GatewayCore:
             out.results.append(self._result(cmd, now, ap.MAV_RESULT_FAILED,
                                             "gateway: no autopilot connected (no HEARTBEAT)"))
             return
+        if cmd.action == "force_disarm" and (why := self.force_disarm_refusal(cmd)):
+            self.counters["force_disarm_refused"] += 1
+            out.results.append(self._result(cmd, now, ap.MAV_RESULT_DENIED, f"gateway: {why}"))
+            return
+        if cmd.action == "takeoff" and (why := self.takeoff_refusal()):
+            self.counters["takeoffs_refused_params"] += 1
+            out.results.append(self._result(cmd, now, ap.MAV_RESULT_DENIED, f"gateway: {why}"))
+            return
         command, params = spec
         pend = _Pending(command=command, params=params, action=cmd.action, request_id=cmd.id)
         self._enqueue(pend, out, now)
@@ -466,6 +501,8 @@ class GatewayCore:
     def _service_commands(self, now: float, out: Outputs) -> None:
         while self._texts and now - self._texts[0][0] > self.TEXT_MEMORY_S:
             self._texts.popleft()
+        if not self._inflight and not self._waiting:  # the usual tick: nothing in flight
+            return
         for command in sorted(set(self._inflight) | set(self._waiting)):
             while True:
                 pend = self._inflight.get(command)
@@ -551,6 +588,93 @@ class GatewayCore:
                          action="interval", request_id=None))
         self.counters["interval_requests"] += 1
 
+    # ------------------------------------------------------------------ autopilot parameters
+    def _limits(self) -> Limits:
+        p = self.p
+        return Limits(max_guid_timeout_s=p.max_guid_timeout_s, min_guid_timeout_s=3.0 / p.setpoint_rate_hz,
+                      min_angle_max_deg=p.min_angle_max_deg, max_land_speed_mps=p.max_land_speed_mps,
+                      min_wpnav_speed_dn_mps=p.min_wpnav_speed_dn_mps, our_sysid=self.source_system,
+                      heartbeat_period_s=1.0 / p.heartbeat_rate_hz)
+
+    def param_problems(self) -> list[str]:
+        """What in the autopilot's parameters (as read so far) would break the landing."""
+        return check(self.ap_params.values, self._limits())
+
+    def in_flight(self) -> bool:
+        """Armed and not reported on the ground (EXTENDED_SYS_STATE; without one: more than 1 m over home)."""
+        a = self.ap
+        if a is None or not a.armed:
+            return False
+        state = ap.LANDED_STATES.get(a.landed_state, "undefined")
+        if state == "undefined":
+            return a.relative_alt_m > 1.0
+        return state != "on_ground"
+
+    def force_disarm_refusal(self, cmd: AutopilotCommand) -> str:
+        """Why a force_disarm must not go out now ("" = it may). In flight it stops the motors: the vehicle falls.
+        Allowed there only from the ground station with the operator's confirmation of this command, or from the
+        FSM (its last resort at contact, when a moving deck makes the autopilot refuse a normal disarm) low over
+        home. Who may publish autopilot commands at all is the routers' access control (README, Field deployment)."""
+        if not self.in_flight():
+            return ""
+        a = self.ap
+        assert a is not None
+        if cmd.source == GROUNDSTATION_SOURCE:
+            if cmd.confirmation == force_disarm_confirmation(cmd.id):
+                return ""
+            return "force_disarm in flight needs the operator's confirmation (the ground station's dialog)"
+        if cmd.source == "fsm":
+            if a.relative_alt_m <= self.p.fsm_force_disarm_max_alt_m:
+                return ""
+            return (f"force_disarm from the fsm at {a.relative_alt_m:.1f} m over home (its contact last resort is "
+                    f"allowed up to {self.p.fsm_force_disarm_max_alt_m:g} m)")
+        return (f"force_disarm in flight ({a.relative_alt_m:.1f} m over home) only from the ground station with the "
+                f"operator's confirmation (source {cmd.source!r})")
+
+    def takeoff_refusal(self) -> str:
+        """Why a takeoff must not go out now ("" = it may)."""
+        if not self.p.require_autopilot_params:
+            return ""
+        r = self.ap_params
+        if not r.complete:
+            return f"autopilot parameters not read yet (missing {', '.join(r.missing)})"
+        problems = self.param_problems()
+        return "autopilot parameters would break the landing: " + "; ".join(problems) if problems else ""
+
+    def _read_params(self, now: float, out: Outputs) -> None:
+        if self.link_up and self.ap is not None:
+            key = (self.generation, self.ap.sysid, self.ap.compid)
+            if self._params_for != key:
+                self._params_for = key
+                self.ap_params.reset((self.ap.sysid, self.ap.compid))
+                self.counters["param_reads_started"] += 1
+            reqs = self.ap_params.step(now, self.connected(now))
+            self.counters["param_requests_sent"] += len(reqs)
+            out.mavlink.extend(reqs)
+        if self.ap_params.changed or now >= self._next_params_s:
+            self.ap_params.changed = False
+            self._next_params_s = now + 1.0
+            out.params = self.params_message(now)
+
+    def params_message(self, now: float) -> AutopilotParams:
+        v = self.ap_params.values
+        problems = self.param_problems()
+
+        def si(name: str, scale: float = 1.0) -> float | None:
+            return v[name] * scale if name in v else None
+
+        def integer(name: str) -> int | None:
+            return int(round(v[name])) if name in v else None
+
+        complete = self.ap_params.complete
+        return AutopilotParams(
+            stamp_s=now, sample_time_s=now, complete=complete, takeoff_allowed=complete and not problems,
+            problems=problems, missing=self.ap_params.missing, values=dict(v),
+            guid_timeout_s=si("GUID_TIMEOUT"), angle_max_deg=si("ANGLE_MAX", 0.01),
+            land_speed_mps=si("LAND_SPEED", 0.01), wpnav_speed_dn_mps=si("WPNAV_SPEED_DN", 0.01),
+            fs_gcs_enable=integer("FS_GCS_ENABLE"), fs_gcs_timeout_s=si("FS_GCS_TIMEOUT"),
+            fs_ekf_action=integer("FS_EKF_ACTION"), fs_ekf_thresh=si("FS_EKF_THRESH"))
+
     # ------------------------------------------------------------------ forwarding
     def _decide(self, inp: Inputs, now: float) -> tuple[bool, str, bool]:
         """(forward, reason when not, vehicle is GUIDED + armed + reachable)."""
@@ -566,6 +690,8 @@ class GatewayCore:
             return False, f"mode {ap.mode_name(self.ap.custom_mode)}, not GUIDED", False
         if not self.ap.armed:
             return False, "disarmed", False
+        if inp.controller_gone:
+            return False, CONTROLLER_GONE, True
         v = inp.velocity
         if v is None:
             return False, "no controller command", True
@@ -600,22 +726,42 @@ class GatewayCore:
                 self._last_sp_count = inp.velocity_count
             return
         if was and guided_armed:
-            # forwarding just stopped while the vehicle flies GUIDED: stop it now
+            # forwarding just stopped while the vehicle flies GUIDED: stop it now; if the controller's commands
+            # stopped (it may be dead) while the vehicle is low over the deck, climb straight up out of reach
             self._holding = True
             self._hold_until_s = now + self.p.hold_duration_s
             self._hold_yaw_rad = wrap_pi(self._last_yaw_rad)
             self._next_sp_s = -math.inf
             self.counters["holds"] += 1
-        if self._holding and (not guided_armed or now > self._hold_until_s and self._next_sp_s > -math.inf):
+            if self._controller_lost(reason) and self._below_safe_height():
+                self._climbing = True
+                self.counters["failsafe_climbs"] += 1
+        if self._climbing and (not guided_armed or not self._below_safe_height()):
+            self._climbing = False  # up (the hold goes on from here) or no longer flying GUIDED
+            self._hold_until_s = now + self.p.hold_duration_s
+        if self._holding and not self._climbing and (
+                not guided_armed or now > self._hold_until_s and self._next_sp_s > -math.inf):
             self._holding = False
         if self._holding:
-            self.hold_reason = f"{reason}; holding (zero velocity)"
+            vd = -self.p.failsafe_climb_speed_mps if self._climbing else 0.0
+            self.hold_reason = f"{reason}; " + (f"climbing to {self.p.failsafe_safe_height_m:g} m" if self._climbing
+                                                else "holding (zero velocity)")
             if now >= self._next_sp_s:
                 assert self.ap is not None
-                out.mavlink.append(SendSetpoint(self.ap.sysid, self.ap.compid, 0.0, 0.0, 0.0, self._hold_yaw_rad,
+                out.mavlink.append(SendSetpoint(self.ap.sysid, self.ap.compid, 0.0, 0.0, vd, self._hold_yaw_rad,
                                                 ap.TYPE_MASK_VELOCITY_YAW, hold=True))
                 self.counters["hold_setpoints_sent"] += 1
                 self._schedule_setpoint(now, period, False)
+
+    @staticmethod
+    def _controller_lost(reason: str) -> bool:
+        return reason.startswith(("no controller command", "controller command stale", CONTROLLER_GONE))
+
+    def _below_safe_height(self) -> bool:
+        """Below the climb-out height above the EKF origin (unknown height: assume low, climbing is safe)."""
+        if self.p.failsafe_safe_height_m <= 0.0:
+            return False
+        return self._last_down_m is None or -self._last_down_m < self.p.failsafe_safe_height_m
 
     def _schedule_setpoint(self, now: float, period: float, restart: bool) -> None:
         """Next periodic send time: keeps the average rate exact on a coarser loop; restarts the phase after an

@@ -4,7 +4,7 @@
 the sim's MAVLink server uses (``services/sim/mavlink_server.py: Autopilot``; ``services/sim/autopilot.py:
 ArduCopterModel``): ``custom_mode``, ``armed``, ``arm(arm, force)``, ``takeoff(alt)``, ``set_mode(mode)``,
 ``set_position_target_local_ned(...)``, ``landed_state()``, ``base_mode()``, ``system_status()``,
-``pop_statustexts()``. Commands become direct calls and ACK/STATUSTEXT events, setpoints become
+``pop_statustexts()``, and ``ap_params`` for PARAM_REQUEST_READ. Commands become direct calls and ACK/STATUSTEXT events, setpoints become
 ``set_position_target_local_ned`` calls, exactly what the MAVLink path would deliver - so the forwarding rule, the
 hold, the limits and the command bookkeeping are the same code in lockstep as in flight. Pure: no I/O, no clock.
 
@@ -22,6 +22,7 @@ from typing import Any
 from deckland.shared.messages import AutopilotCommand, VelocityCommand
 
 from . import ardupilot as ap
+from .ap_params import ParamValueIn, SendParamRequestRead
 from .core import (
     AutopilotEvent,
     CommandAckIn,
@@ -50,12 +51,19 @@ class LockstepGateway:
         self.autopilot = autopilot
         self._pending: list[AutopilotEvent] = [LinkEvent(True, 1, "lockstep")]
         self.setpoints_applied = 0
+        self._state_key: tuple[int, int, int, int] | None = None
+        self._state_evs: tuple[HeartbeatIn, ExtendedSysStateIn] | None = None
 
     def _state_events(self) -> list[AutopilotEvent]:
         a = self.autopilot
-        return [HeartbeatIn(AP_SYSID, AP_COMPID, MAV_TYPE_HEXAROTOR, MAV_AUTOPILOT_ARDUPILOTMEGA, int(a.base_mode()),
-                            int(a.custom_mode), int(a.system_status())),
-                ExtendedSysStateIn(AP_SYSID, AP_COMPID, int(a.landed_state()))]
+        key = (int(a.base_mode()), int(a.custom_mode), int(a.system_status()), int(a.landed_state()))
+        evs = self._state_evs
+        if evs is None or key != self._state_key:  # the events are frozen: the same state gives the same two again
+            self._state_key = key
+            evs = self._state_evs = (HeartbeatIn(AP_SYSID, AP_COMPID, MAV_TYPE_HEXAROTOR, MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                                 key[0], key[1], key[2]),
+                                     ExtendedSysStateIn(AP_SYSID, AP_COMPID, key[3]))
+        return [evs[0], evs[1]]
 
     def _texts(self) -> list[AutopilotEvent]:
         return [StatusTextIn(AP_SYSID, AP_COMPID, int(sev), str(text)) for sev, text in self.autopilot.pop_statustexts()]
@@ -78,14 +86,14 @@ class LockstepGateway:
 
     def step(self, now: float, velocity: VelocityCommand | None = None, velocity_recv_s: float = 0.0,
              velocity_count: int = 0, commands: list[AutopilotCommand] | None = None,
-             yaw_rad: float | None = None) -> Outputs:
+             yaw_rad: float | None = None, down_m: float | None = None, controller_gone: bool = False) -> Outputs:
         """One gateway step at ``now``; applies its setpoints/commands to the autopilot model at once (their
         ACKs reach the core on the next step, as over a real link)."""
         events = self._pending + self._state_events() + self._texts()
         self._pending = []
         out = self.core.step(Inputs(events=events, commands=list(commands or []), velocity=velocity,
                                     velocity_recv_s=velocity_recv_s, velocity_count=velocity_count,
-                                    yaw_rad=yaw_rad), now)
+                                    yaw_rad=yaw_rad, down_m=down_m, controller_gone=controller_gone), now)
         for m in out.mavlink:
             if isinstance(m, SendCommandLong):
                 self._pending.extend(self._execute(m))
@@ -94,4 +102,16 @@ class LockstepGateway:
                                                              m.vn_mps, m.ve_mps, m.vd_mps, 0.0, 0.0, 0.0,
                                                              m.yaw_rad, 0.0)
                 self.setpoints_applied += 1
+            elif isinstance(m, SendParamRequestRead):
+                self._pending.extend(self._param(m.name))
         return out
+
+    def _param(self, name: str) -> list[AutopilotEvent]:
+        """PARAM_REQUEST_READ by name -> PARAM_VALUE from the model's ArduCopter parameters (``ap_params``, as the
+        sim's MAVLink server answers it); nothing for a model without them or an unknown name, as ArduPilot."""
+        store = getattr(self.autopilot, "ap_params", None)
+        got = store.get(name) if store is not None else None
+        if store is None or got is None:
+            return []
+        _, pname, value, mav_type = got
+        return [ParamValueIn(AP_SYSID, AP_COMPID, pname, value, mav_type, len(store), 65535)]

@@ -12,6 +12,7 @@ from deckland.shared.messages import AutopilotOdometry
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from . import ardupilot as ap
+from .ap_params import ParamValueIn, SendParamRequestRead
 from .core import (
     AutopilotEvent,
     CommandAckIn,
@@ -59,6 +60,11 @@ def decode_event(msg: Any) -> AutopilotEvent | None:
         return SysStatusIn(sysid, compid, volts, float(msg.battery_remaining))
     if t == "EXTENDED_SYS_STATE":
         return ExtendedSysStateIn(sysid, compid, msg.landed_state)
+    if t == "PARAM_VALUE":
+        pid = msg.param_id
+        name = (pid.decode("ascii", "replace") if isinstance(pid, bytes | bytearray) else str(pid))
+        return ParamValueIn(sysid, compid, name.split("\x00", 1)[0], float(msg.param_value), msg.param_type,
+                            msg.param_count, msg.param_index)
     if t == "GLOBAL_POSITION_INT":
         return GlobalPositionIn(sysid, compid, msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0, msg.relative_alt / 1000.0)
     return None
@@ -130,4 +136,7 @@ def encode(out: MavOut, time_boot_ms: int) -> Any:
         return mavlink2.MAVLink_set_position_target_local_ned_message(
             time_boot_ms & 0xFFFFFFFF, out.target_system, out.target_component, ap.MAV_FRAME_LOCAL_NED,
             out.type_mask, 0.0, 0.0, 0.0, out.vn_mps, out.ve_mps, out.vd_mps, 0.0, 0.0, 0.0, out.yaw_rad, 0.0)
+    if isinstance(out, SendParamRequestRead):
+        return mavlink2.MAVLink_param_request_read_message(out.target_system, out.target_component,
+                                                           out.name.encode(), -1)
     raise TypeError(f"cannot encode {out!r}")

@@ -15,7 +15,8 @@ from functools import lru_cache
 
 import msgspec
 from deckland.shared.codec import DecodeError, decode, json_schema
-from deckland.shared.messages import Message, schema_for_key
+from deckland.shared.graph import schema_for_key
+from deckland.shared.messages import Message
 
 #: topic prefix of payloads that failed their topic's schema (recorded schemaless, for debugging)
 INVALID_PREFIX = "invalid/"

@@ -34,7 +34,7 @@ from mcap.stream_reader import breakup_chunk
 
 MAGIC = b"\x89MCAP0\r\n"
 
-_DATA_RECORDS = {
+_DATA_RECORDS: dict[int, Any] = {
     Opcode.HEADER: Header,
     Opcode.SCHEMA: Schema,
     Opcode.CHANNEL: Channel,
@@ -75,9 +75,8 @@ def walk_records(src: str | Path | IO[bytes], result: WalkResult | None = None) 
     """Yield Header, Schema, Channel, Message, Metadata, Attachment records in file order (chunks opened),
     stopping quietly at the first incomplete or corrupt record. ``result`` (if given) says how it ended."""
     res = result if result is not None else WalkResult()
-    fh: IO[bytes]
     own = isinstance(src, str | Path)
-    fh = open(src, "rb") if own else src  # type: ignore[arg-type]  # noqa: SIM115
+    fh: IO[bytes] = open(src, "rb") if isinstance(src, str | Path) else src  # noqa: SIM115
     try:
         magic = fh.read(len(MAGIC))
         if magic != MAGIC:
@@ -232,13 +231,13 @@ def decoded(msgs: Iterable[LogMessage]) -> list[tuple[float, dict]]:
 def read_logs(paths: Iterable[str | Path], topics: Iterable[str] | None = None) -> LogContents:
     """Several files (a rotated chain) read as one log: messages merged by log time; ``walk.has_footer`` only if
     every file has one; ``walk.reason`` names the files that stopped early."""
-    paths = [Path(p) for p in paths]
-    if len(paths) == 1:
-        return read_log(paths[0], topics)
+    files = [Path(p) for p in paths]
+    if len(files) == 1:
+        return read_log(files[0], topics)
     topics = list(topics or [])
-    out = LogContents(path=paths[0], walk=WalkResult(complete=True, has_footer=True))
+    out = LogContents(path=files[0], walk=WalkResult(complete=True, has_footer=True))
     reasons = []
-    for p in paths:
+    for p in files:
         one = read_log(p, topics, sort=False)
         out.messages.extend(one.messages)
         out.metadata.extend(one.metadata)

@@ -145,7 +145,7 @@ def analyse(series: dict[str, Series], vehicle: str | None = None) -> dict[str, 
             else:
                 outcome = "incomplete"
             rec["outcome"] = outcome
-            if td_t is not None:
+            if td_t is not None and td_err is not None and td_vz is not None:  # all or none
                 rec.update(touchdown_error_m=round(td_err, 4), touchdown_rel_vz_mps=round(td_vz, 4),
                            time_to_land_s=round(td_t - a, 3), touchdown_source="sim_truth",
                            contact_s=round(td_t - t0, 3))

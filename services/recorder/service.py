@@ -1,7 +1,9 @@
 """Mission recorder: subscribes to everything under ``deckland/**`` and writes MCAP files (one channel per key,
 JSON Schema from the topic's definition, payloads unchanged), rotating by size and duration, flushing small chunks
-every ``flush_period_s`` so a kill -9 loses at most about that much. Write errors are reported on its Health topic
-and retried on a new file; they never stop the recorder.
+every ``flush_period_s`` so a kill -9 loses at most about that much. Write errors and a full disk are reported on
+its Health topic and retried on a new file; they never stop the recorder. Every message received is either in a
+file or counted in exactly one of ``dropped_queue_full``, ``dropped_backlog_full``, ``lost_write_error``,
+``lost_at_stop`` (their sum: ``lost``); the final counts are logged at stop.
 
 Zenoh callbacks only enqueue (key, payload, receive time); one writer thread does all file work.
 """
@@ -19,9 +21,15 @@ from deckland.shared.params import load
 from deckland.shared.service import Service, ServiceContext
 
 from .params import RecorderParams
-from .writer import LogWriter
+from .writer import LOSS_COUNTERS, LogWriter
 
 DEFAULT_OUTPUT_DIR = "logs"
+
+
+#: its live parameters (the rest of its config table)
+PARAMS = RecorderParams
+#: keys of this service's config table besides its parameters (deckland.cli checks config files with it)
+CONFIG_OPTIONS = ("output_dir",)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -108,6 +116,18 @@ class Recorder:
         self._stop.set()
         self._thread.join(30.0)
 
+    @property
+    def lost(self) -> int:
+        """Messages received that are in no file."""
+        return self.dropped_queue_full + sum(self.writer.stats[k] for k in LOSS_COUNTERS)
+
+    def summary(self) -> str:
+        st = self.writer.stats
+        return (f"received {self.received}, recorded {st['recorded']}, lost {self.lost} (queue full "
+                f"{self.dropped_queue_full}, backlog full {st['dropped_backlog_full']}, write errors "
+                f"{st['lost_write_error']}, at stop {st['lost_at_stop']}), not JSON {st['skipped_not_json']}, "
+                f"files {st['files_opened']}")
+
     # loop thread
     def poll_status(self) -> bool:
         """Copy counters into the service and apply a writer status change; True if the status changed."""
@@ -118,6 +138,7 @@ class Recorder:
         c["dropped_queue_full"] = self.dropped_queue_full
         c["writer_bugs"] = self.writer_bugs
         c["queued"] = self.queue.qsize()
+        c["lost"] = self.lost
         with self._status_lock:
             st, self._status = self._status, None
         if st is None:
@@ -144,3 +165,4 @@ def run(ctx: ServiceContext) -> int:
         return svc.run(tick, rate_hz=5.0)
     finally:
         rec.stop()
+        (svc.log.warning if rec.lost else svc.log.info)("recorder stopped: %s", rec.summary())

@@ -3,17 +3,23 @@
 Pure: no I/O, no clock, no zenoh. ``feed(data, now)`` buffers partial lines across calls (a line may be split
 across TCP reads, an NMEA epoch across several), rejects and counts malformed lines by reason and keeps going.
 Lines end in CRLF, LF or CR. ``%`` header lines are parsed (time system, format, ``% ref pos``) but never required.
+Each line stands alone: a bad one is a counted rejection and costs none of the lines beside it; no exception
+escapes ``feed``/``flush`` (an unexpected one is counted as ``internal_error``). Every published solution has
+passed the subscribers' own checks (:func:`deckland.shared.codec.validate`: schema bounds, fix vs quality).
 """
 
 from __future__ import annotations
 
 import collections
+import logging
 import math
 import re
 from dataclasses import dataclass, field
 
+from deckland.shared.codec import DecodeError, validate
 from deckland.shared.geodesy import NedFrame
-from deckland.shared.messages import RtkFix, RtkSolution
+from deckland.shared.messages import RtkSolution
+from deckland.shared.rtk import fix_at_least
 
 from .convert import NedConverter, frame_from_ref_pos
 from .parsers import (
@@ -24,11 +30,14 @@ from .parsers import (
     LineError,
     NmeaAssembler,
     Rmc,
+    SolutionEpoch,
     parse_header_line,
     parse_nmea,
     parse_solution_fields,
     split_fields,
 )
+
+_log = logging.getLogger(__name__)
 
 _LINE_SPLIT = re.compile(rb"[\r\n]+")
 _FORBIDDEN_SEP = set("0123456789.+-/:%$eE")
@@ -52,7 +61,7 @@ class RelayConfig:
     def __post_init__(self) -> None:
         if self.source_format not in FORMATS:
             raise ValueError(f"format must be one of {', '.join(FORMATS)}, got {self.source_format!r}")
-        if self.time_system not in ("auto", *TIME_SYSTEMS):
+        if self.time_system != "auto" and self.time_system not in TIME_SYSTEMS:
             raise ValueError(f"time system must be auto, gpst, utc or jst, got {self.time_system!r}")
         if self.separator is not None:
             if self.separator == "" or set(self.separator) & _FORBIDDEN_SEP:
@@ -163,7 +172,15 @@ class RelayCore:
         self.rejects.append(Reject(reason, detail, text[:100]))
 
     def feed_line(self, raw: bytes, now: float) -> RtkSolution | None:
-        """One line without its terminator."""
+        """One line without its terminator. Never raises: a bad line is counted and None returned."""
+        try:
+            return self._feed_line(raw, now)
+        except Exception as exc:  # noqa: BLE001 - last line of defence: a parser bug must not cost other lines
+            _log.debug("line raised %s", type(exc).__name__, exc_info=True)
+            self._reject("internal_error", f"{type(exc).__name__}: {exc}"[:80], raw[:100])
+            return None
+
+    def _feed_line(self, raw: bytes, now: float) -> RtkSolution | None:
         c = self.counters
         if len(raw) > self.cfg.max_line_bytes:
             self._reject("line_too_long", f"{len(raw)} bytes", raw[:60])
@@ -228,29 +245,26 @@ class RelayCore:
         assert isinstance(s, Gga)
         return self._emit(self._nmea.on_gga(s, now), now, line)
 
-    def _emit(self, ep, now: float, line: str) -> RtkSolution | None:
+    def _emit(self, ep: SolutionEpoch, now: float, line: str) -> RtkSolution | None:
         if self._conv.origin is None and ep.source_format != "enu":
             self.counters.lines_ok -= 1
             raise LineError("no_origin", "no origin configured and no header ref pos yet")
         try:
             sol = self._conv.convert(ep, now)
-        except ValueError as exc:  # non-finite after conversion, etc.
+        except (ValueError, ArithmeticError) as exc:  # non-finite after conversion, etc.
             self.counters.lines_ok -= 1
             raise LineError("conversion", str(exc)[:80]) from None
+        try:
+            validate(sol)  # what every subscriber checks: e.g. a rover 1000 km from the origin
+        except DecodeError as exc:
+            self.counters.lines_ok -= 1
+            raise LineError("out_of_range", str(exc)[:80]) from None
         self.counters.epochs += 1
         self.last = sol
         return sol
 
 
 # -------------------------------------------------------------------------------------------- health (pure)
-
-#: fix names from best to worst (PPP here is broadcast-ephemeris PPP: metre level, so below float)
-FIX_ORDER: tuple[RtkFix, ...] = ("fix", "float", "ppp", "dgps", "sbas", "single", "dr", "none")
-
-
-def fix_rank(fix: str) -> int:
-    return FIX_ORDER.index(fix) if fix in FIX_ORDER else len(FIX_ORDER)
-
 
 def health_status(*, connected: bool, last_fix: str | None, last_epoch_recv_s: float | None, now: float,
                   stale_after_s: float, min_fix: str, source_finished: bool = False) -> tuple[str, str]:
@@ -264,6 +278,6 @@ def health_status(*, connected: bool, last_fix: str | None, last_epoch_recv_s: f
     age = now - last_epoch_recv_s
     if not math.isfinite(age) or age > stale_after_s:
         return "degraded", f"no solution for {age:.1f} s"
-    if last_fix is not None and fix_rank(last_fix) > fix_rank(min_fix):
+    if last_fix is not None and not fix_at_least(last_fix, min_fix):
         return "degraded", f"fix {last_fix} worse than {min_fix}"
     return "ok", f"fix {last_fix}"

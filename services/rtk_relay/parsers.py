@@ -13,6 +13,9 @@ Line formats (RTKLIB ``src/solution.c``, see the shared rtklib README):
 * NMEA: ``$..GGA`` and ``$..RMC`` with a verified checksum; GSA/GSV/GLL/VTG/ZDA are valid but unused.
 
 Cross terms (sdne, sdxy, ...) are signed square roots of the covariance: ``sign(c)*sqrt(|c|)``.
+
+Every column is range-checked (:data:`BOUNDS`) as it is read, before any arithmetic, so a finite but absurd value
+(1e308) is an ``out_of_range`` rejection, never an overflow.
 """
 
 from __future__ import annotations
@@ -31,6 +34,27 @@ TIME_SYSTEMS: tuple[str, ...] = ("gpst", "utc", "jst")
 
 JST_OFFSET_S = 9 * 3600.0
 KNOT_MPS = 1852.0 / 3600.0
+
+#: physical bounds (inclusive) of the columns; the message schema (shared/messages.py) is as wide or wider
+BOUNDS: dict[str, tuple[float, float]] = {
+    "lat": (-90.0, 90.0),
+    "lon": (-180.0, 360.0),  # RTKLIB writes -180..180; 180..360 is accepted and wrapped
+    "height": (-1.0e3, 1.0e5),  # m, ellipsoidal (and NMEA MSL altitude)
+    "geoid": (-200.0, 200.0),  # m, NMEA geoid separation
+    "ecef": (-6.5e6, 6.5e6),  # m, each ECEF coordinate
+    "ecef_radius": (6.35e6, 6.48e6),  # m: the heights above on the WGS84 ellipsoid
+    "baseline": (-1.0e6, 1.0e6),  # m, each enu component
+    "sd": (0.0, 1.0e4),  # m or m/s, standard deviations
+    "sd_cross": (-1.0e4, 1.0e4),  # signed sqrt of the covariances
+    "vel": (-1.0e3, 1.0e3),  # m/s, each velocity component
+    "speed": (0.0, 1.0e3),  # m/s, NMEA RMC speed
+    "course": (0.0, 360.0),  # deg
+    "age": (-1.0e3, 1.0e5),  # s, age of differential
+    "ratio": (0.0, 1.0e3),
+}
+#: GPS weeks and calendar years whose times fit the message schema's stamps (UNIX 0 .. 4.1e9 s, 2099-12)
+GPS_WEEK_MAX = 6250
+YEAR_MIN, YEAR_MAX = 1980, 2098
 
 def scale_to_unix(calendar_s: float, time_system: str) -> float:
     """Calendar seconds since 1970-01-01 counted in ``time_system`` (gpst/utc/jst) -> UNIX seconds (UTC)."""
@@ -77,13 +101,18 @@ class SolutionEpoch:
 # ------------------------------------------------------------------------------------------------ numbers
 
 
-def _num(tok: str) -> float:
+def _num(tok: str, bound: str | None = None) -> float:
+    """A float column; with ``bound`` (a :data:`BOUNDS` key) it must lie in that range (else out_of_range)."""
     try:
         v = float(tok)
     except ValueError:
         raise LineError("bad_number", repr(tok[:20])) from None
     if not math.isfinite(v):
         raise LineError("non_finite", repr(tok[:20]))
+    if bound is not None:
+        lo, hi = BOUNDS[bound]
+        if not lo <= v <= hi:
+            raise LineError("out_of_range", f"{bound} {tok[:20]}")
     return v
 
 
@@ -109,7 +138,7 @@ def _calendar_day_s(date: str) -> float:
             y, m, d = int(parts[0]), int(parts[1]), int(parts[2])
         except ValueError:
             raise LineError("bad_time", repr(date[:20])) from None
-        if not (1980 <= y <= 2200 and 1 <= m <= 12 and 1 <= d <= 31):
+        if not (YEAR_MIN <= y <= YEAR_MAX and 1 <= m <= 12 and 1 <= d <= 31):
             raise LineError("bad_time", repr(date[:20]))
         v = float(calendar.timegm((y, m, d, 0, 0, 0)))
         if len(_day_cache) > 1000:
@@ -138,7 +167,7 @@ def parse_time_tokens(t0: str, t1: str, time_system: str) -> float:
         return scale_to_unix(cal, time_system)
     week = _int(t0)
     tow = _num(t1)
-    if not (0 <= week <= 9999 and 0.0 <= tow < SECONDS_PER_WEEK + 1.0):
+    if not (0 <= week <= GPS_WEEK_MAX and 0.0 <= tow < SECONDS_PER_WEEK + 1.0):
         raise LineError("bad_time", f"week {week} tow {tow}")
     if time_system == "gpst":
         cal = GPS_EPOCH_UNIX_S + week * SECONDS_PER_WEEK + tow
@@ -211,10 +240,15 @@ def parse_header_line(line: str, info: HeaderInfo) -> None:
                 vals = (_dms_to_deg(*vt[0:3]), _dms_to_deg(*vt[3:6]), _num(vt[6]))
             else:
                 return
+            is_ecef = max(abs(v) for v in vals) > 1.0e5
+            if is_ecef:
+                _check_ecef(vals)
+            else:
+                _check_llh(vals)
         except LineError:
             return
         info.ref_pos = vals
-        info.ref_pos_is_ecef = math.sqrt(sum(v * v for v in vals)) > 1.0e6
+        info.ref_pos_is_ecef = is_ecef
     else:
         info.extra[key] = value.strip()
 
@@ -229,6 +263,27 @@ def split_fields(line: str, separator: str | None = None) -> list[str]:
     return line.split()
 
 
+def _check_llh(pos: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Latitude, longitude, height in range; longitude wrapped to -180..180."""
+    for v, b in zip(pos, ("lat", "lon", "height"), strict=True):
+        lo, hi = BOUNDS[b]
+        if not lo <= v <= hi:
+            raise LineError("out_of_range", f"{b} {v}")
+    if pos[1] > 180.0:
+        return pos[0], pos[1] - 360.0, pos[2]
+    return pos
+
+
+def _check_ecef(pos: tuple[float, float, float]) -> None:
+    lo, hi = BOUNDS["ecef"]
+    if not (lo <= pos[0] <= hi and lo <= pos[1] <= hi and lo <= pos[2] <= hi):  # before squaring them
+        raise LineError("out_of_range", f"ECEF {pos}")
+    r = math.sqrt(pos[0] * pos[0] + pos[1] * pos[1] + pos[2] * pos[2])
+    lo, hi = BOUNDS["ecef_radius"]
+    if not lo <= r <= hi:
+        raise LineError("out_of_range", f"ECEF radius {r:.0f} m")
+
+
 def _check_q_ns(q_tok: str, ns_tok: str) -> tuple[int, int]:
     q = _int(q_tok)
     ns = _int(ns_tok)
@@ -240,10 +295,8 @@ def _check_q_ns(q_tok: str, ns_tok: str) -> tuple[int, int]:
 
 
 def _six(toks: list[str]) -> tuple[float, float, float, float, float, float]:
-    a = (_num(toks[0]), _num(toks[1]), _num(toks[2]), _num(toks[3]), _num(toks[4]), _num(toks[5]))
-    if a[0] < 0.0 or a[1] < 0.0 or a[2] < 0.0:
-        raise LineError("out_of_range", "negative standard deviation")
-    return a
+    return (_num(toks[0], "sd"), _num(toks[1], "sd"), _num(toks[2], "sd"),
+            _num(toks[3], "sd_cross"), _num(toks[4], "sd_cross"), _num(toks[5], "sd_cross"))
 
 
 def parse_solution_fields(toks: list[str], fmt: str, time_system: str) -> SolutionEpoch:
@@ -269,26 +322,24 @@ def parse_solution_fields(toks: list[str], fmt: str, time_system: str) -> Soluti
         h = _num(toks[8])
         i = 9
         pos = (lat, lon, h)
+    elif fmt == "enu":
+        pos = (_num(toks[2], "baseline"), _num(toks[3], "baseline"), _num(toks[4], "baseline"))
+        i = 5
     else:
         pos = (_num(toks[2]), _num(toks[3]), _num(toks[4]))
         i = 5
     if fmt == "llh":
-        if not (-90.0 <= pos[0] <= 90.0 and -180.0 <= pos[1] <= 360.0 and -1.0e4 < pos[2] < 1.0e7):
-            raise LineError("out_of_range", f"lat {pos[0]} lon {pos[1]} h {pos[2]}")
+        pos = _check_llh(pos)
     elif fmt == "xyz":
-        r = math.sqrt(pos[0] ** 2 + pos[1] ** 2 + pos[2] ** 2)
-        if not 6.0e6 < r < 5.0e7:
-            raise LineError("out_of_range", f"ECEF radius {r:.0f} m")
-    elif max(abs(pos[0]), abs(pos[1]), abs(pos[2])) > 1.0e7:
-        raise LineError("out_of_range", "baseline longer than 10000 km")
+        _check_ecef(pos)
     q, ns = _check_q_ns(toks[i], toks[i + 1])
     sd = _six(toks[i + 2:i + 8])
-    age = _num(toks[i + 8])
-    ratio = _num(toks[i + 9])
+    age = _num(toks[i + 8], "age")
+    ratio = _num(toks[i + 9], "ratio")
     vel = sd_vel = None
     if n - (i + 10) == 9:
         j = i + 10
-        vel = (_num(toks[j]), _num(toks[j + 1]), _num(toks[j + 2]))
+        vel = (_num(toks[j], "vel"), _num(toks[j + 1], "vel"), _num(toks[j + 2], "vel"))
         sd_vel = _six(toks[j + 3:j + 9])
     return SolutionEpoch(fmt, t, q, ns, pos, sd, age, ratio, vel, sd_vel)
 
@@ -425,10 +476,15 @@ def parse_nmea(line: str) -> Gga | Rmc | None:
         lon = _nmea_latlon(f[4], f[5], False)
         if not f[9]:
             raise LineError("nmea_malformed", "GGA without altitude")
-        alt = _num(f[9])
-        sep = _num(f[11]) if f[11] else 0.0
+        alt = _num(f[9], "height")
+        sep = _num(f[11], "geoid") if f[11] else 0.0
+        lo, hi = BOUNDS["height"]
+        if not lo <= alt + sep <= hi:
+            raise LineError("out_of_range", f"height {alt + sep}")
         ns = _int(f[7]) if f[7] else 0
-        age = _num(f[13]) if f[13] else 0.0
+        if not 0 <= ns <= 255:
+            raise LineError("out_of_range", f"ns={ns}")
+        age = _num(f[13], "age") if f[13] else 0.0
         return Gga(tod, f[1], lat, lon, alt + sep, qual, ns, age)
     if kind == "RMC":
         if len(f) < 10:
@@ -444,9 +500,9 @@ def parse_nmea(line: str) -> Gga | Rmc | None:
                 raise LineError("nmea_malformed", f"date {d!r}")
             day = float(calendar.timegm((2000 + yy if yy < 80 else 1900 + yy, mm, dd, 0, 0, 0)))
         speed = _num(f[7]) * KNOT_MPS if f[7] else None
-        course = _num(f[8]) if f[8] else None
-        if speed is not None and speed < 0.0:
-            raise LineError("out_of_range", "negative speed")
+        if speed is not None and not BOUNDS["speed"][0] <= speed <= BOUNDS["speed"][1]:
+            raise LineError("out_of_range", f"speed {speed} m/s")
+        course = _num(f[8], "course") if f[8] else None
         return Rmc(tod, f[1], f[2] == "A", day, speed, course)
     if kind in NMEA_IGNORED:
         return None

@@ -18,7 +18,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-from deckland.shared import keys
+from deckland.shared import graph, keys
 from deckland.shared.geodesy import NedFrame, parse_origin
 from deckland.shared.params import load
 from deckland.shared.service import Service, ServiceContext
@@ -34,6 +34,12 @@ log = logging.getLogger("deckland.rtk-relay")
 #: options that may come from the command line or the [rtk-relay.<rover>] table (everything else = a parameter)
 OPTION_KEYS = ("source", "format", "origin", "time_system", "separator", "replay_speed", "replay_fast")
 TICK_HZ = 20.0
+
+
+#: its live parameters (the rest of its config table)
+PARAMS = RtkRelayParams
+#: keys of this service's config table besides its parameters (deckland.cli checks config files with it)
+CONFIG_OPTIONS = OPTION_KEYS
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -136,6 +142,7 @@ def run(ctx: ServiceContext) -> int:
     cfg = RelayConfig(rover=rover, source_format=fmt, origin=origin,
                       time_system=str(opts["time_system"] or "auto"), separator=opts["separator"])
     params = load(RtkRelayParams, param_values)
+    ctx.validated()
     core = RelayCore(cfg)
     events: queue.Queue[SourceEvent] = queue.Queue(maxsize=10000)
     epoch_fn = nmea_line_epoch_s if fmt == "nmea" else partial(solution_line_epoch_s, separator=cfg.separator)
@@ -146,7 +153,7 @@ def run(ctx: ServiceContext) -> int:
         raise ValueError(f"cannot open source {spec.describe()}: {exc}") from exc
 
     svc = Service(ctx, params=params)
-    pub = svc.publisher(keys.rtk_solution(rover))
+    pub = svc.publisher(graph.RTK_SOLUTION, rover=rover)
     svc.log.info("rover %s: %s, format %s, origin %s%s", rover, spec.describe(), fmt,
                  f"{origin.lat_deg:.9f},{origin.lon_deg:.9f},{origin.height_m:.4f}" if origin else "none",
                  f" (from {origin_from})" if origin_from else "")

@@ -30,11 +30,21 @@ Reference: ``reference/ardupilot-sitl/README.md`` (ArduCopter V4.7.0-dev, hexa, 
   horizontal; P 5 + hover-thrust integrator vertical) -> acceleration -> lean angles (limited to ANGLE_MAX) and thrust.
 - Attitude: input shaping with ATC_INPUT_TC 0.15 s and the angular-acceleration limits (1100 deg/s^2 roll/pitch,
   270 deg/s^2 yaw), angle P 4.5, a first-order rate loop (``rate_bandwidth_radps``) -> torques, mixed by the vehicle.
-- LAND: 1.5 m/s above LAND_ALT_LOW (10 m above home), 0.5 m/s below, position held; land detector: resting on a
-  surface while trying to descend for 1 s; then the motors spool down and it disarms (SITL: 2.1 s after touchdown).
-  In other modes a landed vehicle idles its motors and auto-disarms after DISARM_DELAY (10 s).
+- LAND: 1.5 m/s above LAND_ALT_LOW (10 m above home), 0.5 m/s below, position held; then the motors spool down and
+  it disarms (SITL: 2.1 s after touchdown). In other modes a landed vehicle idles its motors and auto-disarms after
+  DISARM_DELAY (10 s).
+- Land detector (every mode; ``ArduCopter/land_detector.cpp``): landed once, for 1 s (LAND_DETECTOR_TRIGGER_SEC)
+  without a break, the thrust is at its lower limit (motors.limit.throttle_lower), a descent is demanded (throttle mix
+  at min), the earth-frame acceleration low-passed at 1 Hz is at most 1 m/s^2 and the vertical speed below 1 m/s.
+  It is inferred from the controller's own outputs and the navigation state, as ArduCopter does, never from the
+  world's contact flag: on a deck pushed on in GUIDED it fires 1-1.5 s after touchdown; a plain disarm is refused
+  before it has (EXTENDED_SYS_STATE still in_air), accepted after.
 - BRAKE: stops at 7.5 m/s^2 (BRAKE_MODE_DECEL_RATE) and holds; LOITER holds position; RTL climbs to RTL_ALT, flies home
   and lands (simplified). STABILIZE without RC: levels and cuts the throttle (stick low), like ArduCopter would.
+
+Parameters: ``ap_params`` (``ardupilot_params.py``) holds ArduCopter's parameters with its names, types and units;
+PARAM_SET of a modelled one (GUID_TIMEOUT, ANGLE_MAX, WPNAV_SPEED*, WPNAV_ACCEL*, PSC_JERK_*, LAND_SPEED*,
+LAND_ALT_LOW, DISARM_DELAY, RTL_ALT) changes the behaviour; the others are stored and reported only.
 
 Not emulated: EKF errors (the autopilot's local position is the truth about the EKF origin), RC, failsafes, geofence.
 The model runs on the world's simulated clock; no clock reads.
@@ -44,7 +54,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
+from deckland.shared.angles import wrap_pi
+from deckland.shared.params import update
+
+from .ardupilot_params import ParamStore
 from .params import SimParams
 
 STABILIZE, GUIDED, LOITER, RTL, LAND, BRAKE = 0, 4, 5, 6, 9, 17
@@ -74,6 +89,9 @@ G = 9.81
 YAW_LOOK_AHEAD_MIN_SPEED_MPS = 1.0
 YAW_SLEW_RADPS = math.radians(60.0)
 LAND_DETECTOR_TRIGGER_S = 1.0
+LAND_DETECTOR_ACCEL_MAX_MPS2 = 1.0
+LAND_DETECTOR_VEL_Z_MAX_MPS = 1.0
+LAND_DETECTOR_ACCEL_LPF_HZ = 1.0
 LAND_SPOOL_DOWN_S = 1.05
 BRAKE_DECEL_MPS2 = 7.5
 _TWO_PI = 2.0 * math.pi
@@ -106,10 +124,6 @@ def sqrt_controller(error: float, p: float, second_ord_lim: float, dt: float) ->
         if out < -lim:
             return -lim
     return out
-
-
-def _wrap_pi(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass
@@ -188,6 +202,8 @@ class ArduCopterModel:
                  rate_bandwidth_radps: float = 25.0, takeoff_spool_s: float = 3.3, prearm_ok_after_s: float = 0.0):
         p = params or SimParams()
         self.p = p
+        #: ArduCopter's parameters (PARAM protocol); modelled ones set over MAVLink override ``p``
+        self.ap_params = ParamStore(p)
         self.mass = mass_kg if mass_kg is not None else p.mass_kg
         self.thrust_max_n = thrust_max_n if thrust_max_n is not None else self.mass * G / p.hover_thrust
         self.inertia = inertia or (p.inertia_xx_kgm2, p.inertia_yy_kgm2, p.inertia_zz_kgm2)
@@ -232,7 +248,9 @@ class ArduCopterModel:
         self._brake_accel = p.accel_xy_mps2
         self._rtl_stage = ""
         # land detector / spool
-        self._on_surface_s = 0.0
+        self._on_surface_s = 0.0  # how long the land detector's conditions have held
+        self._acc_f = [0.0, 0.0, 0.0]  # earth-frame acceleration, 1 Hz low-pass (land_accel_ef_filter)
+        self._v_prev: tuple[float, float, float] | None = None
         self._landed_since = None  # type: float | None
         self._spool = 0.0  # 0..1 fraction of hover thrust allowed while spooling
         self._statustexts: list[tuple[int, str]] = []
@@ -247,7 +265,17 @@ class ArduCopterModel:
 
     # ======================================================================================== MAVLink-facing API
     def set_params(self, params: SimParams) -> None:
-        self.p = params
+        """New world parameters; the ArduCopter parameters set over MAVLink (PARAM_SET) stay in force."""
+        self.ap_params.refresh(params)
+        self.p = update(params, self.ap_params.overrides) if self.ap_params.overrides else params
+
+    def param_set(self, name: str, value: float) -> tuple[int, str, float, int] | None:
+        """PARAM_SET: (index, name, stored value, MAV_PARAM_TYPE), or None (unknown name, non-finite value).
+        A modelled parameter changes the emulation's behaviour from the next step."""
+        got = self.ap_params.set(name, value, self.p)
+        if got is not None and self.ap_params.overrides:
+            self.p = update(self.p, self.ap_params.overrides)
+        return got
 
     @property
     def mode_name(self) -> str:
@@ -386,7 +414,7 @@ class ArduCopterModel:
     def system_status(self) -> int:
         return MAV_STATE_ACTIVE if self.armed and not self.land_complete else MAV_STATE_STANDBY
 
-    def position_target(self) -> dict | None:
+    def position_target(self) -> dict[str, Any] | None:
         """POSITION_TARGET_LOCAL_NED as ArduCopter reports it (GUIDED only; None when it would not be sent)."""
         if self.custom_mode != GUIDED:
             return None
@@ -436,9 +464,15 @@ class ArduCopterModel:
                pitch: float, yaw: float, p_radps: float, q_radps: float, r_radps: float, on_surface: bool,
                ad_meas: float | None = None) -> Commands:
         """Advance the autopilot by dt with the navigation state (autopilot local NED; body rates FRD) and whether the
-        vehicle rests on a surface (what ArduCopter's land detector infers from throttle and motion)."""
+        vehicle rests on a surface (kept for callers; the land detector infers landing from throttle and motion,
+        as ArduCopter does)."""
         self._t += dt
         self.time_boot_ms = int(round(self._t * 1000.0))
+        if self._v_prev is not None and dt > 0.0:
+            k = 1.0 - math.exp(-_TWO_PI * LAND_DETECTOR_ACCEL_LPF_HZ * dt)
+            for i, (v, v0) in enumerate(zip((vn, ve, vd), self._v_prev, strict=True)):
+                self._acc_f[i] += k * ((v - v0) / dt - self._acc_f[i])
+        self._v_prev = (vn, ve, vd)
         self.n, self.e, self.d, self.vn, self.ve, self.vd = n, e, d, vn, ve, vd
         self.roll, self.pitch, self.yaw = roll, pitch, yaw
         self.pr, self.qr, self.rr = p_radps, q_radps, r_radps
@@ -464,8 +498,7 @@ class ArduCopterModel:
                     c.thrust_n = c.tau_x = c.tau_y = c.tau_z = 0.0
                     return c
         else:
-            descending = self._descend_intent()
-            if on_surface and descending:
+            if self._landed_conditions():
                 self._on_surface_s += dt
                 if self._on_surface_s >= LAND_DETECTOR_TRIGGER_S:
                     self.land_complete = True
@@ -537,6 +570,13 @@ class ArduCopterModel:
         return c
 
     # ------------------------------------------------------------------------------------------ helpers
+    def _landed_conditions(self) -> bool:
+        """ArduCopter's land detector conditions this tick (see the module docstring)."""
+        a = self._acc_f
+        return (self._thrust_cmd <= 1e-6 and self._descend_intent()
+                and math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) <= LAND_DETECTOR_ACCEL_MAX_MPS2
+                and abs(self.vd) < LAND_DETECTOR_VEL_Z_MAX_MPS)
+
     def _descend_intent(self) -> bool:
         m = self.custom_mode
         if m == LAND or (m == RTL and self._rtl_stage == "land"):
@@ -674,9 +714,9 @@ class ArduCopterModel:
             want = self._yaw_cmd + max(-YAW_SLEW_RADPS, min(YAW_SLEW_RADPS, self._sp_yaw_rate)) * dt
         else:
             want = self._yaw_cmd
-        err = _wrap_pi(want - self._yaw_cmd)
+        err = wrap_pi(want - self._yaw_cmd)
         step = YAW_SLEW_RADPS * dt
-        self._yaw_cmd = _wrap_pi(self._yaw_cmd + max(-step, min(step, err)))
+        self._yaw_cmd = wrap_pi(self._yaw_cmd + max(-step, min(step, err)))
 
     def _attitude(self, dt: float, roll_c: float, pitch_c: float, yaw_c: float, thrust: float) -> None:
         """Input shaping (ATC_INPUT_TC, accel limits) -> angle P 4.5 -> first-order rate loop -> torques."""
@@ -696,7 +736,7 @@ class ArduCopterModel:
         kp = 4.5
         fd = rate[0] + kp * (att[0] - self.roll)
         td = rate[1] + kp * (att[1] - self.pitch)
-        yd = rate[2] + kp * _wrap_pi(att[2] - self.yaw)
+        yd = rate[2] + kp * wrap_pi(att[2] - self.yaw)
         cf, sf = math.cos(self.roll), math.sin(self.roll)
         ct, st = math.cos(self.pitch), math.sin(self.pitch)
         p_c = fd - st * yd

@@ -190,7 +190,7 @@ class GnssReceiver:
     def _state_at(self, t: float, dt: float) -> FixState:
         cfg = self.config
         if cfg.fix_mode in ("fix", "float", "single", "none"):
-            return cfg.fix_mode  # type: ignore[return-value]
+            return cfg.fix_mode
         assert self._t0 is not None
         since = t - self._t0
         if cfg.fix_mode == "degrading":
@@ -221,22 +221,28 @@ class GnssReceiver:
         dt = self.period_s() if self._last_t is None else max(epoch_unix_s - self._last_t, 0.0)
         self._last_t = epoch_unix_s
         rng = self._rng
+        # the epoch's normal draws up to the fix state in one call: the very values (and stream position) of one
+        # call per use (3 per bias state, the covariance scale, 3 correlations, the satellite count)
+        errors = cfg.errors
+        zs = rng.normal(0.0, 1.0, 3 * len(errors) + 5).tolist()
         # bias processes (exact discretisation of the Gauss-Markov process)
         bias = self._bias
-        for s, err in cfg.errors.items():
+        i = 0
+        for s, err in errors.items():
             a = math.exp(-dt / err.bias_tau_s)
             q = math.sqrt(max(1.0 - a * a, 0.0))
-            z0, z1, z2 = rng.normal(0.0, 1.0, 3).tolist()
+            z0, z1, z2 = zs[i], zs[i + 1], zs[i + 2]
+            i += 3
             h = err.bias_sigma_m
             b0, b1, b2 = bias[s]
             bias[s] = (a * b0 + q * z0 * h, a * b1 + q * z1 * h, a * b2 + q * z2 * (h * err.vertical_factor))
         # slow variations of the reported covariance and satellite count
-        self._sd_scale = min(max(self._sd_scale + 0.02 * rng.normal() - 0.01 * (self._sd_scale - 1.0), 0.8), 1.25)
+        self._sd_scale = min(max(self._sd_scale + 0.02 * zs[i] - 0.01 * (self._sd_scale - 1.0), 0.8), 1.25)
         r0, r1, r2 = self._rho
-        z0, z1, z2 = rng.normal(0.0, 1.0, 3).tolist()
+        z0, z1, z2 = zs[i + 1], zs[i + 2], zs[i + 3]
         self._rho = (min(max(r0 * 0.99 + 0.01 * z0, -0.4), 0.4), min(max(r1 * 0.99 + 0.01 * z1, -0.4), 0.4),
                      min(max(r2 * 0.99 + 0.01 * z2, -0.4), 0.4))
-        self._num_sats += -0.002 * (self._num_sats - cfg.num_sats_mean) + 0.05 * rng.normal()
+        self._num_sats += -0.002 * (self._num_sats - cfg.num_sats_mean) + 0.05 * zs[i + 4]
         state = self._state_at(epoch_unix_s, dt)
         self.state = state
         if state == "none":
@@ -245,11 +251,10 @@ class GnssReceiver:
         vf = err.vertical_factor
         w = err.white_m
         b0, b1, b2 = bias[state]
-        z0, z1, z2 = rng.normal(0.0, 1.0, 3).tolist()
+        z0, z1, z2, z3, z4, z5 = rng.normal(0.0, 1.0, 6).tolist()  # position, then velocity (as two calls)
         perr = (b0 + z0 * w, b1 + z1 * w, b2 + z2 * (w * vf))
         wv = err.vel_white_mps
-        z0, z1, z2 = rng.normal(0.0, 1.0, 3).tolist()
-        verr = (z0 * wv, z1 * wv, z2 * (wv * vf))
+        verr = (z3 * wv, z4 * wv, z5 * (wv * vf))
         n, e, d, vn, ve, vd = truth_ned
         lat, lon, h = frame.ned_to_llh(n + perr[0], e + perr[1], d + perr[2])
         k = self._sd_scale
@@ -259,7 +264,8 @@ class GnssReceiver:
         r = self._rho
         ns = int(round(self._num_sats)) - (4 if state == "single" else 0)
         ns = max(ns, 5 if state != "single" else 4)
-        ratio = 0.0 if err.ratio_hi <= 0.0 else float(rng.uniform(err.ratio_lo, err.ratio_hi))
+        # Generator.uniform(lo, hi) is lo + (hi - lo) * random(), the same draw, without its argument handling
+        ratio = 0.0 if err.ratio_hi <= 0.0 else err.ratio_lo + (err.ratio_hi - err.ratio_lo) * rng.random()
         week, tow = unix_to_gpst(epoch_unix_s)
         base_period = 1.0 / cfg.base_rate_hz
         # age: time since the last base epoch that had arrived by this rover epoch

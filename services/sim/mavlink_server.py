@@ -15,7 +15,16 @@ Behaviour follows the measurements of a real ArduCopter 4.7 SITL (``shared/refer
   GLOBAL_POSITION_INT 4 Hz, SYS_STATUS, EXTENDED_SYS_STATE, POSITION_TARGET_LOCAL_NED 2 Hz by default,
   each changeable with SET_MESSAGE_INTERVAL (per connection, like a link's rates in ArduPilot) or with the legacy
   REQUEST_DATA_STREAM (groups EXTENDED_STATUS, POSITION, EXTRA1, ALL; no ACK, like ArduPilot).
-  Not served: parameters (PARAM_*), missions, TIMESYNC, RC.
+- PARAM protocol as ArduPilot's ``GCS_Param.cpp``: PARAM_REQUEST_LIST -> the banner STATUSTEXTs, then every
+  parameter as PARAM_VALUE (param_count, param_index 0..count-1); PARAM_REQUEST_READ by index (param_index >= 0,
+  answered with that index) or by name (param_index -1, answered with index 65535 = -1); PARAM_SET -> the value as
+  stored (cast to the parameter's type) in a PARAM_VALUE with index 65535 to every client. Unknown names/indices and
+  non-finite values get no answer, as on ArduPilot. Types and units: ``ardupilot_params.py``.
+  Not served: missions, TIMESYNC, RC.
+
+Optional MAVLink 2 signing, as ArduPilot with a key set (``signing_key``, 32 bytes, set before clients connect):
+every frame sent is signed, unsigned and badly signed or replayed incoming frames are dropped and counted
+(``mavlink_rejected_signature``).
 
 Several clients may be connected; each has its own pymavlink ``MAVLink`` object (own sequence numbers, own parser
 with ``robust_parsing``). Garbage bytes, bad CRCs and unknown messages are counted in ``counters``, never fatal.
@@ -36,6 +45,7 @@ import time
 from collections.abc import Callable
 from typing import Any, Protocol
 
+from deckland.shared.angles import wrap_pi
 from deckland.shared.geodesy import NedFrame
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -46,6 +56,8 @@ SYSID, COMPID = 1, 1
 FORCE_ARM_MAGIC = 2989
 FORCE_DISARM_MAGIC = 21196
 MAX_OUT_BUFFER = 1 << 20  # a client that lets this much pile up is dropped
+#: STATUSTEXTs ArduPilot sends on PARAM_REQUEST_LIST (send_banner); MAVProxy/QGC show them
+BANNER = ("ArduCopter V4.7.0-dev (deckland emulation)", "Frame: HEXA/PLUS")
 
 MSG_HEARTBEAT = MAV.MAVLINK_MSG_ID_HEARTBEAT
 MSG_SYS_STATUS = MAV.MAVLINK_MSG_ID_SYS_STATUS
@@ -103,6 +115,7 @@ class Autopilot(Protocol):
     def system_status(self) -> int: ...
     def position_target(self) -> dict | None: ...
     def pop_statustexts(self) -> list[tuple[int, str]]: ...
+    def param_set(self, name: str, value: float) -> tuple[int, str, float, int] | None: ...
 
 
 class _Client(TcpClient):
@@ -139,12 +152,20 @@ class MavlinkServer(SelectorTcpServer):
         self.autopilot = autopilot
         self.default_rates_hz = dict(DEFAULT_RATES_HZ if rates_hz is None else rates_hz)
         self.clients: list[_Client] = []
+        #: MAVLink 2 signing secret (32 bytes) or None: applies to clients accepted after it is set
+        self.signing_key: bytes | None = None
         self._snap: Any = None
         self._bad_log_s = 0.0
 
     # ------------------------------------------------------------------ sockets (see tcpserver.SelectorTcpServer)
     def _make_client(self, conn: socket.socket, addr: Any) -> _Client:
-        return _Client(conn, addr, self.default_rates_hz)
+        c = _Client(conn, addr, self.default_rates_hz)
+        if self.signing_key is not None:
+            # the gateway's signing setup: both ends of the SIL alike
+            from deckland.services.gateway.link import attach_signing, new_signing
+
+            attach_signing(c.mav, new_signing(self.signing_key))
+        return c
 
     def _on_listening(self) -> None:
         self.log.info("MAVLink 2 (like ArduPilot SITL) on tcp:%s:%d", self.host, self.port)
@@ -180,6 +201,8 @@ class MavlinkServer(SelectorTcpServer):
             if mtype == "BAD_DATA":
                 self.counters["mavlink_bad_data"] += 1
                 reason = getattr(msg, "reason", "")
+                if reason == "Invalid signature":
+                    self.counters["mavlink_rejected_signature"] += 1
                 if "CRC" in reason:
                     self.counters["mavlink_bad_crc"] += 1
                 self._log_bad(f"bad data from {c.addr[0]}:{c.addr[1]}: {reason}")
@@ -243,8 +266,58 @@ class MavlinkServer(SelectorTcpServer):
                 return
             self.autopilot.set_position_target_local_ned(msg.coordinate_frame, msg.type_mask, *vals)
             self.counters["mavlink_setpoints"] += 1
+        elif mtype in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
+            if not self._for_us(msg.target_system, msg.target_component):
+                self.counters["mavlink_other_target"] += 1
+                return
+            self._param(c, msg)
         else:
             self.counters[f"mavlink_ignored:{mtype}"] += 1
+
+    # ------------------------------------------------------------------ PARAM protocol
+    def _param_id(self, raw: Any) -> str:
+        name = raw.decode("ascii", "replace") if isinstance(raw, bytes | bytearray) else str(raw)
+        return name.split("\x00", 1)[0]
+
+    def _param_value(self, c: _Client, got: tuple[int, str, float, int], index: int) -> None:
+        _, name, value, mav_type = got
+        store = getattr(self.autopilot, "ap_params", None)
+        count = len(store) if store is not None else 0
+        self._send(c, c.mav.param_value_encode(name.encode(), value, mav_type, count, index & 0xFFFF))
+        self.counters["mavlink_param_values"] += 1
+
+    def _param(self, c: _Client, msg: Any) -> None:
+        store = getattr(self.autopilot, "ap_params", None)
+        if store is None:
+            self.counters["mavlink_param_unsupported"] += 1
+            return
+        mtype = msg.get_type()
+        if mtype == "PARAM_REQUEST_LIST":
+            self.counters["mavlink_param_lists"] += 1
+            for text in BANNER:
+                self._send(c, c.mav.statustext_encode(MAV.MAV_SEVERITY_INFO, text.encode()[:50]))
+            for i in range(len(store)):
+                got = store.get(i)
+                if got is not None:
+                    self._param_value(c, got, i)
+        elif mtype == "PARAM_REQUEST_READ":
+            by_index = msg.param_index >= 0
+            got = store.get(int(msg.param_index) if by_index else self._param_id(msg.param_id))
+            if got is None:
+                self.counters["mavlink_param_unknown"] += 1
+                return
+            self._param_value(c, got, int(msg.param_index) if by_index else -1)
+        else:  # PARAM_SET
+            name = self._param_id(msg.param_id)
+            got = self.autopilot.param_set(name, float(msg.param_value))
+            if got is None:
+                self.counters["mavlink_param_unknown"] += 1
+                self._log_bad(f"PARAM_SET {name!r} = {msg.param_value!r} ignored (unknown or not finite)")
+                return
+            self.counters["mavlink_param_sets"] += 1
+            self.log.info("PARAM_SET %s = %g", got[1], got[2])
+            for other in self.clients:  # ArduPilot notifies every active channel
+                self._param_value(other, got, -1)
 
     def _set_mode(self, base_mode: float, custom_mode: float) -> tuple[int, str | None]:
         if _int(base_mode, 0) & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED and _int(custom_mode) >= 0:
@@ -378,7 +451,7 @@ class MavlinkServer(SelectorTcpServer):
             return None
         t = int(s.time_boot_ms) & 0xFFFFFFFF
         if mid == MSG_ATTITUDE:
-            return mav.attitude_encode(t, s.vehicle_roll_rad, s.vehicle_pitch_rad, _wrap_pi(s.vehicle_yaw_rad),
+            return mav.attitude_encode(t, s.vehicle_roll_rad, s.vehicle_pitch_rad, wrap_pi(s.vehicle_yaw_rad),
                                        s.rollspeed_radps, s.pitchspeed_radps, s.yawspeed_radps)
         if mid == MSG_LOCAL_POSITION_NED:
             return mav.local_position_ned_encode(t, s.ap_north_m, s.ap_east_m, s.ap_down_m,
@@ -421,10 +494,6 @@ class MavlinkServer(SelectorTcpServer):
 def _int(v: float, default: int = -1) -> int:
     """A MAVLink float parameter as an integer; ``default`` for NaN/inf (never raises)."""
     return int(v) if math.isfinite(v) else default
-
-
-def _wrap_pi(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _i32(v: float) -> int:

@@ -1,6 +1,10 @@
 """The simulator: ship, waves, wind, hexacopter and an emulated ArduCopter, served like the real thing.
 
-- MAVLink 2 on TCP like ArduPilot SITL (default tcp:127.0.0.1:5760; several clients may connect);
+- MAVLink 2 on TCP like ArduPilot SITL (default tcp:127.0.0.1:5760; several clients may connect), from the emulated
+  ArduCopter (``--physics builtin``, the default); or, with ``--physics json``, no autopilot and no MAVLink: the sim is
+  the physics backend of a real ArduCopter SITL (``arducopter --model JSON:127.0.0.1``; ``json_backend.py``), stepping
+  the world once per servo frame SITL sends to UDP ``--json-port`` (9002), so simulated time follows SITL's frames
+  (``unix0 + sim_time_s``, unix0 set at SITL's first frame and again when SITL restarts);
 - one RTKLIB-like solution stream per rover antenna (llh with velocity, CRLF lines, no header, like rtkrcv's
   ``outstr1-type=tcpsvr``): the vehicle on 52001, the platform (deck) on 52002;
 - ground truth ``SimTruth`` on ``deckland/sim/truth`` at 20 Hz of simulated time; on ``deckland/sim/contact`` every
@@ -29,7 +33,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from deckland.shared import keys
+from deckland.shared import graph, keys
 from deckland.shared.messages import ContactEvent, SimTruth
 from deckland.shared.params import load
 from deckland.shared.service import Service, ServiceContext
@@ -65,7 +69,17 @@ OPTIONS: dict[str, Any] = {
     "seed": 0,
     "rate_hz": 200.0,
     "speed": 1.0,
+    "signing_key_file": "",
+    "physics": "builtin",
+    "json_port": 9002,
 }
+PHYSICS = ("builtin", "json")
+
+
+#: its live parameters (the rest of its config table)
+PARAMS = SimParams
+#: keys of this service's config table besides its parameters (deckland.cli checks config files with it)
+CONFIG_OPTIONS = tuple(OPTIONS)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -76,6 +90,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="TCP port of the vehicle antenna's RTKLIB solution stream (default 52001)")
     g.add_argument("--gnss-platform-port", type=int, default=None,
                    help="TCP port of the platform antenna's RTKLIB solution stream (default 52002)")
+    g.add_argument("--signing-key-file", default=None, metavar="FILE",
+                   help="MAVLink 2 signing key (32 bytes or 64 hex digits) the emulated autopilot requires "
+                        "(default: unsigned)")
+    g.add_argument("--physics", default=None, choices=PHYSICS,
+                   help="builtin (default): the emulated ArduCopter flies the vehicle and is served as MAVLink; json: "
+                        "the physics backend of ArduPilot SITL (--model JSON), stepped by its servo frames, no MAVLink")
+    g.add_argument("--json-port", type=int, default=None,
+                   help="--physics json: UDP port SITL sends its servo frames to (default 9002; SITL's -I N: 9002+10N)")
     g.add_argument("--seed", type=int, default=None, help="random seed of waves, gusts and GNSS errors (default 0)")
     g.add_argument("--rate-hz", type=float, default=None, help="physics step rate, Hz (default 200)")
     g.add_argument("--speed", type=float, default=None, help="real-time factor (default 1)")
@@ -107,9 +129,13 @@ def resolve_options(args: argparse.Namespace, config: dict[str, Any]) -> tuple[d
         if v is not None:
             values[field] = v
     params = load(SimParams, values)  # ParamError (a ValueError) names every refused value
-    for name in ("mavlink_port", "gnss_vehicle_port", "gnss_platform_port", "seed"):
+    for name in ("mavlink_port", "gnss_vehicle_port", "gnss_platform_port", "json_port", "seed"):
         opts[name] = int(opts[name])
-    for name in ("mavlink_port", "gnss_vehicle_port", "gnss_platform_port"):
+    if opts["physics"] not in PHYSICS:
+        raise ValueError(f"physics {opts['physics']!r} unknown (known: {', '.join(PHYSICS)})")
+    if opts["physics"] == "json" and float(opts["speed"]) != 1.0:
+        raise ValueError("--physics json: SITL sets the pace (its --speedup); leave --speed at 1")
+    for name in ("mavlink_port", "gnss_vehicle_port", "gnss_platform_port", "json_port"):
         if not 0 <= opts[name] <= 65535:
             raise ValueError(f"--{name.replace('_', '-')} {opts[name]} is not a TCP port")
     opts["rate_hz"], opts["speed"] = float(opts["rate_hz"]), float(opts["speed"])
@@ -167,6 +193,8 @@ class SimLoop:
     Usable without the service (tests): ``loop.open(); threading.Thread(target=loop.run).start(); loop.stop()``.
     """
 
+    SERVES_MAVLINK = True
+
     def __init__(self, world: Any, *, host: str = "127.0.0.1", mavlink_port: int = 5760,
                  gnss_ports: dict[str, int] | None = None, rate_hz: float = 200.0, speed: float = 1.0,
                  seed: int = 0, unix0: float | None = None, log: logging.Logger | None = None,
@@ -180,8 +208,10 @@ class SimLoop:
         self.unix0 = time.time() if unix0 is None else unix0  # reset when run() starts unless given
         self._clock = clock
         self.sel = selectors.DefaultSelector()
-        self.mavlink = MavlinkServer(world.autopilot, host, mavlink_port, counters=self.counters,
-                                     log=logging.getLogger("deckland.sim.mavlink"))
+        self.mavlink: MavlinkServer | None = None
+        if self.SERVES_MAVLINK:
+            self.mavlink = MavlinkServer(world.autopilot, host, mavlink_port, counters=self.counters,
+                                         log=logging.getLogger("deckland.sim.mavlink"))
         ports = {"vehicle": 52001, "platform": 52002} if gnss_ports is None else gnss_ports
         self.receivers = {r: GnssReceiver(r, config_from_params(world.params, r), seed) for r in ports}
         self.line_servers = {r: LineServer(f"gnss_{r}", host, port, self.counters, logging.getLogger("deckland.sim.gnss"))
@@ -207,20 +237,27 @@ class SimLoop:
     def open(self) -> None:
         """Bind every server; raises ValueError naming the port that is taken."""
         try:
-            self.mavlink.open(self.sel)
+            if self.mavlink is not None:
+                self.mavlink.open(self.sel)
             for srv in self.line_servers.values():
                 srv.open(self.sel)
+            self._open_more()
         except ValueError:
             self.close()
             raise
         self.latest = self.world.snapshot()
-        self.mavlink.update(self.latest)
+        if self.mavlink is not None:
+            self.mavlink.update(self.latest)
+
+    def _open_more(self) -> None:
+        """Subclasses bind their own sockets here (ValueError naming a taken port)."""
 
     def stop(self) -> None:
         self._stop.set()
 
     def close(self) -> None:
-        self.mavlink.close()
+        if self.mavlink is not None:
+            self.mavlink.close()
         for srv in self.line_servers.values():
             srv.close()
         self.sel.close()
@@ -313,12 +350,13 @@ class SimLoop:
         self.steps += 1
         snap = w.snapshot()
         self.latest = snap
-        self.mavlink.update(snap)
+        if self.mavlink is not None:
+            self.mavlink.update(snap)
         self._gnss(w.t_s)
         if w.t_s + 1e-9 >= self._truth_next_s:
             self._truth.append((snap, self.unix0))
             self._truth_next_s = max(self._truth_next_s + 1.0 / TRUTH_RATE_HZ, w.t_s)
-        self._contacts(snap)
+        self._contacts(snap.on_deck, snap.deck_down_m, snap.vehicle_down_m)
 
     def drain_contacts(self) -> list[tuple[Any, float]]:
         """(contact, unix0) of the flight-ending contacts since the last call (thread-safe)."""
@@ -329,7 +367,7 @@ class SimLoop:
             except IndexError:
                 return out
 
-    def _contacts(self, snap: Any) -> None:
+    def _contacts(self, on_deck: bool, deck_down_m: float, vehicle_down_m: float) -> None:
         """Contacts that end a real flight; those before the feet had cleared the deck by MIN_CLEARANCE_M since
         the last lift-off (the heaving deck catching the vehicle as it lifts off) are counted and logged only."""
         w = self.world
@@ -348,11 +386,11 @@ class SimLoop:
             else:
                 self.counters["contacts_at_liftoff"] += 1
                 self.log.info("contact %.2f m after lift-off ignored: %s", self._clearance_m, ev)
-        if snap.on_deck:
+        if on_deck:
             self._clearance_m = 0.0
         else:
             gear = float(getattr(w.params, "gear_height_m", 0.0))
-            self._clearance_m = max(self._clearance_m, snap.deck_down_m - snap.vehicle_down_m - gear)
+            self._clearance_m = max(self._clearance_m, deck_down_m - vehicle_down_m - gear)
 
     def _gnss(self, sim_t: float) -> None:
         now_unix = self.unix0 + sim_t
@@ -374,6 +412,100 @@ class SimLoop:
             q = self._pending[r]
             while q and q[0].emit_unix_s <= now_unix + 1e-9:
                 self.line_servers[r].broadcast(q.popleft().line().encode("ascii"))
+
+
+class JsonSimLoop(SimLoop):
+    """``--physics json``: the world is ArduPilot SITL's physics backend (``json_backend.JsonPhysics``), stepped once
+    per servo frame SITL sends; no emulated autopilot, no MAVLink server (SITL serves MAVLink itself). GNSS streams,
+    truth sampling and contacts as in :class:`SimLoop`, after every frame. Simulated time follows SITL's frames:
+    ``unix0`` is set when the first frame arrives (and again after SITL restarts: the world is rebuilt at t = 0);
+    when the frames fall more than MAX_LAG_S behind the wall clock (SITL paused, the machine overloaded) unix0 moves
+    by the lag (a resync, counted), so sample times stay on the wall clock as in the built-in loop. Before SITL's
+    first frame nothing is stepped and no GNSS line is served."""
+
+    SERVES_MAVLINK = False
+
+    def __init__(self, make_world: Callable[[SimParams], Any], params: SimParams, *, json_port: int = 9002,
+                 host: str = "127.0.0.1", **kw: Any) -> None:
+        from .json_backend import JsonPhysics
+
+        self._params_now = params
+        self.physics = JsonPhysics(lambda: make_world(self._params_now), log=logging.getLogger("deckland.sim.json"))
+        super().__init__(self.physics.world, host=host, **kw)
+        self.physics.counters = self.counters
+        self.physics.on_step = self._after_frame
+        self.json_host, self.json_port = host, json_port
+        self.json: Any = None
+        self._frames_started = False
+        self._world_id = id(self.physics.world)
+
+    def _open_more(self) -> None:
+        from .json_backend import JsonServer
+
+        try:
+            self.json = JsonServer(self.physics, self.json_host, self.json_port)
+        except OSError as exc:
+            raise ValueError(f"--json-port {self.json_port}: cannot bind UDP {self.json_host}:{self.json_port}: "
+                             f"{exc.strerror or exc}") from None
+        self.json_port = self.json.port
+        self.json.sock.setblocking(False)
+        self.sel.register(self.json.sock, selectors.EVENT_READ, lambda _f, _m: self.json.poll(0.0))
+        self.log.info("JSON physics backend for ArduPilot SITL on udp %s:%d (arducopter --model JSON:%s)",
+                      self.json_host, self.json_port, self.json_host)
+
+    def close(self) -> None:
+        super().close()
+        if self.json is not None:
+            self.json.close()
+            self.json = None
+
+    def _apply_params(self) -> None:
+        with self._lock:
+            p = self._new_params
+        if p is not None:
+            self._params_now = p  # a world rebuilt after a SITL restart takes them too
+        super()._apply_params()
+
+    def _run(self) -> None:
+        rtf_wall0, rtf_sim0 = self._clock(), self.world.t_s
+        while not self._stop.is_set():
+            self._apply_params()
+            self._io_until(self._clock() + 0.05)
+            now = self._clock()
+            if now - rtf_wall0 >= 2.0:
+                self.rtf = (self.world.t_s - rtf_sim0) / (now - rtf_wall0)
+                rtf_wall0, rtf_sim0 = now, self.world.t_s
+
+    def _after_frame(self, w: Any) -> None:
+        if id(w) != self._world_id:  # SITL restarted: a new world from t = 0
+            self._world_id = id(w)
+            self.world = w
+            self._truth_next_s = 0.0
+            self._next_epoch.clear()
+            self._contacts_seen = 0
+            self._clearance_m = 0.0
+            self._frames_started = False
+        wall = time.time()
+        if not self._frames_started:
+            self._frames_started = True
+            self.unix0 = wall - w.t_s
+            self._next_epoch.clear()
+        elif wall - (self.unix0 + w.t_s) > MAX_LAG_S:
+            self.counters["overruns"] += 1
+            self.counters["resyncs"] += 1
+            self.unix0 = wall - w.t_s
+            self._next_epoch.clear()
+        self.steps += 1
+        self._gnss(w.t_s)
+        if w.t_s + 1e-9 >= self._truth_next_s:
+            snap = w.snapshot()
+            self.latest = snap
+            self._truth.append((snap, self.unix0))
+            self._truth_next_s = max(self._truth_next_s + 1.0 / TRUTH_RATE_HZ, w.t_s)
+        self._contacts(w.on_deck, w.deck_state()[2], w.body.d_)
+
+    def step_once(self) -> None:
+        raise RuntimeError("--physics json: SITL's servo frames step the world")
 
 
 # ---------------------------------------------------------------------------------------------- adapter
@@ -408,11 +540,22 @@ def run(ctx: ServiceContext) -> int:
     from .world import World  # here: the physics is only needed when the service runs
 
     opts, params = resolve_options(ctx.args, ctx.config)
+    ctx.validated()
     log = logging.getLogger("deckland.sim")
-    world = World(params, opts["seed"])
-    loop = SimLoop(world, host=opts["host"], mavlink_port=opts["mavlink_port"],
-                   gnss_ports={"vehicle": opts["gnss_vehicle_port"], "platform": opts["gnss_platform_port"]},
-                   rate_hz=opts["rate_hz"], speed=opts["speed"], seed=opts["seed"], log=log)
+    gnss_ports = {"vehicle": opts["gnss_vehicle_port"], "platform": opts["gnss_platform_port"]}
+    loop: SimLoop
+    if opts["physics"] == "json":
+        loop = JsonSimLoop(lambda p: World(p, opts["seed"], external_autopilot=True), params,
+                           json_port=opts["json_port"], host=opts["host"], gnss_ports=gnss_ports,
+                           seed=opts["seed"], log=log)
+    else:
+        loop = SimLoop(World(params, opts["seed"]), host=opts["host"], mavlink_port=opts["mavlink_port"],
+                       gnss_ports=gnss_ports, rate_hz=opts["rate_hz"], speed=opts["speed"], seed=opts["seed"],
+                       log=log)
+    if opts["signing_key_file"] and loop.mavlink is not None:
+        from deckland.services.gateway.link import load_signing_key
+
+        loop.mavlink.signing_key = load_signing_key(opts["signing_key_file"])  # ValueError: exit 2
     loop.open()  # ValueError (port taken) -> `deckland run` reports it and exits 2
     try:
         svc = Service(ctx, params=params)
@@ -420,12 +563,12 @@ def run(ctx: ServiceContext) -> int:
         loop.close()
         raise
     svc.on_params(loop.set_params)
-    truth_pub = svc.publisher(keys.sim_truth())
-    contact_pub = svc.publisher(keys.sim_contact())
+    truth_pub = svc.publisher(graph.SIM_TRUTH)
+    contact_pub = svc.publisher(graph.SIM_CONTACT)
     thread = threading.Thread(target=loop.run, name="sim-loop", daemon=True)
     state: dict[str, Any] = {"contact_sent_s": -math.inf, "first": None}
-    log.info("sim: seed %d, step %.1f Hz, speed x%.2f, wind %.1f m/s from %.0f deg, sea state %d, ship %.1f m/s %s",
-             opts["seed"], opts["rate_hz"], opts["speed"], params.wind_mps, params.wind_from_deg, params.sea_state,
+    log.info("sim: physics %s, seed %d, step %.1f Hz, speed x%.2f, wind %.1f m/s from %.0f deg, sea state %d, ship %.1f m/s %s",
+             opts["physics"], opts["seed"], opts["rate_hz"], opts["speed"], params.wind_mps, params.wind_from_deg, params.sea_state,
              params.ship_speed_mps, params.route)
 
     def tick(now: float) -> None:
@@ -454,7 +597,9 @@ def run(ctx: ServiceContext) -> int:
         elif not thread.is_alive():
             svc.stop()
         else:
-            if 0.0 < loop.rtf < 0.9 * opts["speed"]:  # stable text: set_status logs every change
+            if isinstance(loop, JsonSimLoop) and not loop._frames_started:
+                svc.set_status("ok", f"waiting for ArduPilot SITL's servo frames on udp {loop.json_port}")
+            elif 0.0 < loop.rtf < 0.9 * opts["speed"]:  # stable text: set_status logs every change
                 svc.set_status("degraded", f"simulation slower than x{opts['speed']:g} real time "
                                            "(see counters overruns, resyncs)")
             else:

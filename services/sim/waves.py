@@ -30,22 +30,24 @@ from .params import SEA_STATE_HS_M
 G = 9.81
 
 
-def pm_spectrum(w: np.ndarray | float, hs_m: float) -> np.ndarray | float:
-    """Pierson-Moskowitz S(w) [m^2 s / rad] for significant wave height hs_m."""
+def pm_spectrum(w: np.ndarray | float, hs_m: float) -> np.ndarray:
+    """Pierson-Moskowitz S(w) [m^2 s / rad] for significant wave height hs_m (a 0-d array for a scalar w)."""
     a = 8.1e-3 * G * G
     b = 3.11 / (hs_m * hs_m)
-    w = np.asarray(w, dtype=float)
-    return a * w ** -5 * np.exp(-b * w ** -4)
+    x = np.asarray(w, dtype=float)
+    s: np.ndarray = a * x ** -5 * np.exp(-b * x ** -4)
+    return s
 
 
 def pm_peak_frequency(hs_m: float) -> float:
     """Peak of S(w): w_p = (4B/5)^(1/4)."""
-    return (4.0 * 3.11 / (hs_m * hs_m) / 5.0) ** 0.25
+    return float((4.0 * 3.11 / (hs_m * hs_m) / 5.0) ** 0.25)  # float ** float is typed Any (may be complex)
 
 
 def _rao(w: np.ndarray, period_s: float, zeta: float) -> np.ndarray:
     wn = 2.0 * math.pi / period_s
-    return wn * wn / (wn * wn - w * w + 2j * zeta * wn * w)
+    h: np.ndarray = wn * wn / (wn * wn - w * w + 2j * zeta * wn * w)
+    return h
 
 
 class Sea:
@@ -96,8 +98,11 @@ class Sea:
         self._m_im = np.vstack([h.imag, r.imag, p.imag])
         self._mc = self._m_re + 1j * self._m_im
         self.max_elevation_m = float(np.sum(np.abs(self.amp)))
-        self._track_key: tuple | None = None
+        self._track_key: tuple[float, float, float] | None = None
         self._z: np.ndarray | None = None
+        self._rot: np.ndarray  # set with _track_key (deck_step)
+        self._jwe: np.ndarray
+        self._we_dt: np.ndarray
         self._calls = 0
 
     def _components(self, hs_m: float) -> tuple[np.ndarray, np.ndarray]:

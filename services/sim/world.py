@@ -109,8 +109,12 @@ class Snapshot:
 class World:
     """See the module docstring. ``step(dt_s)`` with dt 0.005-0.02 s."""
 
-    def __init__(self, params: SimParams, seed: int):
+    def __init__(self, params: SimParams, seed: int, external_autopilot: bool = False):
         self.params = params
+        #: flown by an external autopilot (ArduPilot SITL through json_backend.py): step() takes the rotor forces;
+        #: the snapshot's mode is "SITL" and ``armed`` is what the motor outputs say (``external_armed``)
+        self.external_autopilot = external_autopilot
+        self.external_armed = False
         self.seed = seed
         self.t_s = 0.0
         self.frame = NedFrame(params.origin_lat_deg, params.origin_lon_deg, params.origin_height_m)
@@ -153,8 +157,8 @@ class World:
         self._used_mah = 0.0
         self._current_a = 0.0
         self.steps = 0
-        self._llh_cache_key: tuple | None = None
-        self._llh_cache: tuple = ()
+        self._llh_cache_key: tuple[float, float, float] | None = None
+        self._llh_cache: tuple[tuple[float, float, float], ...] = ()  # home, EKF origin
 
     # ================================================================================================ params
     def set_params(self, params: SimParams) -> None:
@@ -213,15 +217,23 @@ class World:
         b.an = b.ae = b.ad = 0.0
 
     # ================================================================================================ step
-    def step(self, dt_s: float) -> None:
+    def step(self, dt_s: float, actuation: tuple[float, float, float, float] | None = None) -> None:
+        """Advance by dt_s. ``actuation`` = (thrust N, tau_x, tau_y, tau_z N m, body FRD) from an external autopilot
+        (ArduPilot SITL through ``json_backend.py``): then the emulated ArduCopter does not run and the rotor
+        forces are taken as given; everything else (ship, waves, wind, deck contact) is the same."""
         if not (0.0 < dt_s <= 0.05):
             raise ValueError(f"dt_s must be in (0, 0.05] s, got {dt_s!r}")
         b = self.body
         ap = self.autopilot
-        o = self.ekf_origin_ned
-        cmd = ap.update(dt_s, b.n - o[0], b.e - o[1], b.d_ - o[2], b.vn, b.ve, b.vd, b.roll, b.pitch, b.yaw,
-                        b.p, b.q, b.r, self.on_deck or self.in_sea, b.ad)
-        b.allocate(cmd.thrust_n, cmd.tau_x, cmd.tau_y, cmd.tau_z, dt_s)
+        if actuation is None:
+            o = self.ekf_origin_ned
+            cmd = ap.update(dt_s, b.n - o[0], b.e - o[1], b.d_ - o[2], b.vn, b.ve, b.vd, b.roll, b.pitch, b.yaw,
+                            b.p, b.q, b.r, self.on_deck or self.in_sea, b.ad)
+            b.allocate(cmd.thrust_n, cmd.tau_x, cmd.tau_y, cmd.tau_z, dt_s)
+            powered = ap.armed
+        else:
+            b.thrust_n, b.tau = actuation[0], (actuation[1], actuation[2], actuation[3])
+            powered = True
         self.ship.step(dt_s)
         self.t_s += dt_s
         self.steps += 1
@@ -232,7 +244,7 @@ class World:
             b.p = b.q = b.r = 0.0
         elif self.on_deck:
             # lift-off when the thrust's vertical component exceeds the weight
-            if ap.armed and b.thrust_n * math.cos(b.roll) * math.cos(b.pitch) > self.params.mass_kg * G:
+            if powered and b.thrust_n * math.cos(b.roll) * math.cos(b.pitch) > self.params.mass_kg * G:
                 self.on_deck = False
                 self._flown = True
                 self._clear_of_deck = False
@@ -247,7 +259,7 @@ class World:
                     self._clear_of_deck = True
             self._check_contact()
         # battery: hover current ~ 20 A for this vehicle, scaling with thrust^1.5; 0.3 A avionics
-        if ap.armed:
+        if powered and b.thrust_n > 0.0:
             frac = b.thrust_n / (self.params.mass_kg * G)
             self._current_a = 0.3 + 20.0 * frac * math.sqrt(max(frac, 0.0))
         else:
@@ -368,7 +380,8 @@ class World:
             deck_vd_mps=d[5], deck_roll_rad=d[6], deck_pitch_rad=d[7],
             ship_heading_rad=(self.ship.heading_rad + math.pi) % (2.0 * math.pi) - math.pi,
             wind_n_mps=wn, wind_e_mps=we, wind_d_mps=wd,
-            sea_state=self.sea.sea_state, armed=ap.armed, mode=MODE_NAMES.get(ap.custom_mode, str(ap.custom_mode)),
+            sea_state=self.sea.sea_state, armed=self.external_armed if self.external_autopilot else ap.armed,
+            mode="SITL" if self.external_autopilot else MODE_NAMES.get(ap.custom_mode, str(ap.custom_mode)),
             on_deck=self.on_deck, deck_radius_m=self.params.deck_radius_m,
             custom_mode=ap.custom_mode, time_boot_ms=ap.time_boot_ms, landed_state=ap.landed_state(),
             base_mode=ap.base_mode(), system_status=ap.system_status(),

@@ -1,0 +1,90 @@
+"""Lockstep: the rough-sea and wind rules land (or say why not) where the old default failed.
+
+Seeds 1-8 were the tuning seeds of these rules (``fly_landing(seed=k)``); the envelope's evaluation sweep uses base
+seed 777 (README). "old" = the default profile with the new rules off (the oscillator forecast, no quiescent window,
+no window go-around, no wind check): what main's default flew before the first round; "prev" (PREV) the default
+before the second round (the hold over a rough deck, the slower push)."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+from deckland.services.fsm.core import WIND_LIMIT_REASON
+
+from deckland.envelope import load_profile
+from deckland.lockstep import fly_landing
+
+OLD = {"estimator": {"forecast_model": "oscillator", "filter_time_constant_s": 2.63},
+       "fsm": {"quiescent_window": False, "touchdown_window_go_around": False, "wind_limit_check": False,
+               "mean_hold": False, "touchdown_descent_mps": 0.6, "touchdown_descent_calm_mps": 0.3,
+               "touchdown_window_tolerance": 1.3}}
+#: the default before the hold over a rough deck (mean_hold, the fixed-rate push from it, the 8 s wave filter) and the
+#: 0.4 m/s push: the first round's rules on, the second round's off. Tuning seeds of the second round: 1-8 too.
+PREV = {"estimator": {"filter_time_constant_s": 2.63},
+        "fsm": {"mean_hold": False, "touchdown_descent_mps": 0.6, "touchdown_descent_calm_mps": 0.3,
+                "touchdown_window_tolerance": 1.3}}
+
+
+def _profile(old: bool | dict) -> dict:
+    prof = copy.deepcopy(load_profile("default"))
+    over = OLD if old is True else (old or {})
+    for sec, kv in over.items():
+        prof.setdefault(sec, {}).update(kv)
+    return prof
+
+
+@pytest.mark.parametrize("seed", [1, 5])
+def test_sea_state_6_new_policy_never_lands_hard_where_the_old_did(seed):
+    """Seed 5 lands; on seed 1 the windows keep closing and the FSM gives up (attempt_timeout_s or max_retries),
+    with the reason (the hold over the rough deck found no push it could fly softly)."""
+    old = fly_landing(_profile(True), wind_mps=0.0, sea_state=6, seed=seed, deck_radius_m=1.0)
+    new = fly_landing(_profile(False), wind_mps=0.0, sea_state=6, seed=seed, deck_radius_m=1.0)
+    assert old.outcome == "hard_landing", old
+    if seed == 1:
+        assert new.outcome == "aborted" and new.detail.startswith("gave up"), new
+    else:
+        assert new.outcome == "landed" and new.touchdown_rel_vz_mps < old.touchdown_rel_vz_mps, new
+
+
+def test_sea_state_6_the_hold_over_the_mean_deck_lands_where_tracking_the_deck_was_hit():
+    """Seed 2: the previous default, holding 2 m over the raw deck, is hit by the rising deck during the FINAL hold
+    (2.2 m/s); holding 3.5 sigma + 0.5 m over the filtered deck, the new one lands softly."""
+    prev = fly_landing(_profile(PREV), wind_mps=0.0, sea_state=6, seed=2, deck_radius_m=1.0)
+    new = fly_landing(_profile(False), wind_mps=0.0, sea_state=6, seed=2, deck_radius_m=1.0)
+    assert prev.outcome == "hard_landing" and prev.touchdown_rel_vz_mps > 1.5, prev
+    assert new.outcome == "landed" and new.touchdown_rel_vz_mps < 0.7, new
+
+
+@pytest.mark.parametrize(("sea", "seed"), [(5, 7), (4, 8)])
+def test_sea_states_4_5_the_slower_push_closes_slower_where_the_old_came_near_the_limit(sea, seed):
+    """The previous default's fastest contacts of the tuning seeds (0.91 and 0.92 m/s, the hard-landing limit is
+    1.0): the 0.4 m/s push lands them at least 0.2 m/s slower."""
+    prev = fly_landing(_profile(PREV), wind_mps=0.0, sea_state=sea, seed=seed, deck_radius_m=1.0)
+    new = fly_landing(_profile(False), wind_mps=0.0, sea_state=sea, seed=seed, deck_radius_m=1.0)
+    assert prev.outcome == "landed" and prev.touchdown_rel_vz_mps > 0.85, prev
+    assert new.outcome == "landed" and new.touchdown_rel_vz_mps < prev.touchdown_rel_vz_mps - 0.2, new
+
+
+@pytest.mark.parametrize("seed", [1, 3])
+def test_sea_state_3_the_slower_push_still_fits_the_forecast(seed):
+    """A 0.4 m/s push from 2 m takes 5 s, inside the 6 s forecast (at 0.4 rough / 0.3 calm it outlasted it at sea
+    state 3 and FINAL timed out: these two seeds)."""
+    new = fly_landing(_profile(False), wind_mps=0.0, sea_state=3, seed=seed, deck_radius_m=1.0)
+    assert new.outcome == "landed" and new.touchdown_rel_vz_mps < 0.6, new
+
+
+def test_wind_12_sea_state_3_says_so_early_instead_of_timing_out():
+    old = fly_landing(_profile(True), wind_mps=12.0, sea_state=3, seed=2, deck_radius_m=1.0, timeout_s=120.0)
+    new = fly_landing(_profile(False), wind_mps=12.0, sea_state=3, seed=2, deck_radius_m=1.0, timeout_s=120.0)
+    assert old.outcome == "timeout", old
+    assert new.outcome == "aborted" and new.detail.startswith(WIND_LIMIT_REASON), new
+    assert new.sim_seconds < 60.0, new
+
+
+def test_sea_state_5_new_policy_lands_the_tuning_seeds():
+    """At sea state 5 the old default landed all 8 tuning seeds too (no seed where it failed was found in 1-8):
+    the new rules must not lose any of them."""
+    for seed in (3, 7):  # the two with the highest old closing speed
+        new = fly_landing(_profile(False), wind_mps=0.0, sea_state=5, seed=seed, deck_radius_m=1.0)
+        assert new.outcome == "landed", new
