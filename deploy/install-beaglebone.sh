@@ -4,7 +4,7 @@
 #   sudo sh deploy/install-beaglebone.sh [--dry-run] [--enable] deckland-<version>-py3-none-any.whl
 #
 # Run from a checkout (or the release tarball) of this repository: it takes deploy/requirements-air.txt,
-# deploy/systemd/air/, deploy/config/air.toml and deploy/chrony/air.conf from beside itself.
+# deploy/systemd/air/, deploy/config/air.toml, deploy/chrony/air.conf and deploy/sysctl/ from beside itself.
 # --dry-run prints every command instead of running it; --enable also enables and starts the units.
 #
 # Python packages: PyPI has armv7 wheels for most of deploy/requirements-air.txt (eclipse-zenoh, pymavlink with
@@ -86,6 +86,11 @@ if [ ! -f /etc/default/deckland ]; then
     fi
 fi
 run install -m 0644 "$HERE/chrony/air.conf" /etc/chrony/chrony.conf
+# small TCP buffers for the radio link (the file says why); applied now and at every boot
+for f in "$HERE"/sysctl/*.conf; do
+    run install -m 0644 "$f" /etc/sysctl.d/
+    run sysctl -q -p "/etc/sysctl.d/$(basename "$f")"
+done
 for unit in "$HERE"/systemd/air/*.service; do
     run install -m 0644 "$unit" /etc/systemd/system/
 done

@@ -111,6 +111,8 @@ class Topic(Generic[T]):
 
     ``command``: an order to a vehicle service (operator and autopilot commands, setpoints, parameter sets); access
     control lets only the ground station's identity publish these.
+    ``link_hz``: the most the radio link carries of it (the routers' zenoh downsampling on their TLS egress,
+    :func:`link_downsampling`); the services and the recorder on the publishing computer keep every sample.
     """
 
     name: str
@@ -119,6 +121,7 @@ class Topic(Generic[T]):
     qos: QoS
     doc: str
     command: bool = False
+    link_hz: float | None = None
 
     @property
     def fields(self) -> tuple[str, ...]:
@@ -143,12 +146,18 @@ class Topic(Generic[T]):
 
 
 # ------------------------------------------------------------------------------------------------------------ topics
+#: telemetry that crosses the 1 Mbit/s radio only for the ground station and the ground recorder (the airborne ones
+#: keep every sample): at full rate (deck state 1.4 kB at 25 Hz, odometry 50 Hz, FSM state 20 Hz) it took ~0.5 Mbit/s
+#: of the link, and the control state queued behind it under load (tests/test_deploy_bandwidth.py)
+LINK_TELEMETRY_HZ = 10.0
+
 RTK_SOLUTION = Topic("rtk_solution", "deckland/{rover}/rtk/solution", RtkSolution, CONTROL_STATE,
                      "one RTK rover's position and velocity, NED about the base")
 DECK_STATE = Topic("deck_state", "deckland/platform/state", DeckState, CONTROL_STATE,
-                   "the deck's estimated state (no lag), heave forecast")
+                   "the deck's estimated state (no lag), heave forecast", link_hz=LINK_TELEMETRY_HZ)
 AUTOPILOT_ODOMETRY = Topic("autopilot_odometry", "deckland/{vehicle}/autopilot/odometry", AutopilotOdometry,
-                           CONTROL_STATE, "the autopilot's local position, velocity and attitude")
+                           CONTROL_STATE, "the autopilot's local position, velocity and attitude",
+                           link_hz=LINK_TELEMETRY_HZ)
 AUTOPILOT_STATUS = Topic("autopilot_status", "deckland/{vehicle}/autopilot/status", AutopilotStatus, CONTROL_STATE,
                          "mode, armed, EKF and link state of the autopilot")
 AUTOPILOT_COMMAND = Topic("autopilot_command", "deckland/{vehicle}/autopilot/command", AutopilotCommand, COMMAND,
@@ -160,12 +169,13 @@ AUTOPILOT_PARAMS = Topic("autopilot_params", "deckland/{vehicle}/autopilot/param
 VELOCITY_COMMAND = Topic("velocity_command", "deckland/{vehicle}/controller/command", VelocityCommand, SETPOINT,
                          "NED velocity and yaw setpoint for the autopilot", command=True)
 FSM_STATE = Topic("fsm_state", "deckland/{vehicle}/fsm/state", FsmState, CONTROL_STATE,
-                  "landing state machine: state, references, errors")
+                  "landing state machine: state, references, errors", link_hz=LINK_TELEMETRY_HZ)
 FSM_COMMAND = Topic("fsm_command", "deckland/{vehicle}/fsm/command", OperatorCommand, COMMAND,
                     "operator command: takeoff, land, abort, ...", command=True)
 FSM_COMMAND_RESULT = Topic("fsm_command_result", "deckland/{vehicle}/fsm/command_result", CommandResult, RESULT,
                            "the FSM's answer to an OperatorCommand")
-SIM_TRUTH = Topic("sim_truth", "deckland/sim/truth", SimTruth, TELEMETRY, "simulator ground truth (SIL only)")
+SIM_TRUTH = Topic("sim_truth", "deckland/sim/truth", SimTruth, TELEMETRY, "simulator ground truth (SIL only)",
+                  link_hz=LINK_TELEMETRY_HZ)
 SIM_CONTACT = Topic("sim_contact", "deckland/sim/contact", ContactEvent, RESULT,
                     "a contact of the vehicle with the deck or the sea (SIL only)")
 HEALTH = Topic("health", "deckland/{scope}/health/{service}", Health, HOUSEKEEPING,
@@ -392,6 +402,24 @@ def command_plan(target: Target, *, include: Iterable[str] = ("ui", "record")) -
                                                                                             include=include)]
 
 
+# ------------------------------------------------------------------------------------------------------ radio link
+#: the zenoh links that cross the radio (the routers' links to each other; the services reach their router over tcp)
+LINK_PROTOCOLS = ("tls", "quic")
+
+
+def link_downsampling() -> list[dict[str, Any]]:
+    """zenoh ``downsampling`` for a router: every topic with a ``link_hz`` at most that often onto the radio link
+    (egress on the TLS/QUIC links only: loopback and the SIL's tcp links carry every sample).
+
+    zenoh keeps one clock per rule, not per key: a rule's rate is shared by every key it matches, which is one per
+    airborne router (one vehicle per computer)."""
+    rules = [{"key_expr": t.pattern(), "freq": t.link_hz} for t in TOPICS if t.link_hz]
+    if not rules:
+        return []
+    return [{"id": "radio_link_telemetry", "link_protocols": list(LINK_PROTOCOLS), "flows": ["egress"],
+             "messages": ["put"], "rules": rules}]
+
+
 # ---------------------------------------------------------------------------------------------------- access control
 def command_keys(vehicle: str) -> list[str]:
     """Key expressions of the orders to ``vehicle``'s services (``Topic.command``): only a commanding identity (the
@@ -492,7 +520,8 @@ def topic_table() -> str:
             continue
         key = re.sub(r"\{(\w+)\}", lambda m: {"vehicle": "<v>"}.get(m.group(1), f"<{m.group(1)}>"), t.key)
         subs = [s for s in subscribers_of(t)] + ["recorder"]
-        rows.append(f"| `{key}` | `{t.schema.__name__}` | {t.qos.priority}{', command' if t.command else ''} | "
+        link = f", {t.link_hz:g} Hz on the link" if t.link_hz else ""
+        rows.append(f"| `{key}` | `{t.schema.__name__}` | {t.qos.priority}{', command' if t.command else ''}{link} | "
                     f"{', '.join(publishers_of(t))} -> {', '.join(subs)} |")
     rows.append("| `deckland/<scope>/health/<service>`, `params/<service>[/set\\|/result]` | `Health`, `ParamState`, "
                 "`ParamUpdate`, `ParamUpdateResult` | background; set: interactive_high, command | every service "

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from . import keys
+from . import graph, keys
 
 if TYPE_CHECKING:
     import zenoh
@@ -212,6 +212,8 @@ def build_config(s: ZenohSettings) -> zenoh.Config:
         conf.insert_json5("access_control", json.dumps(load_acl(s.acl_file)))
     if s.tx_batch_size is not None:
         conf.insert_json5("transport/link/tx/batch_size", json.dumps(s.tx_batch_size))
+    if s.mode == "router":
+        conf.insert_json5("downsampling", json.dumps(graph.link_downsampling()))
     return conf
 
 

@@ -26,6 +26,9 @@ from typing import IO
 
 log = logging.getLogger("tests.netns")
 
+#: the TCP buffer settings both field computers get (deploy/sysctl): every link test runs with them
+LINK_SYSCTL = Path(__file__).resolve().parent.parent / "deploy" / "sysctl" / "90-deckland-link.conf"
+
 
 def available() -> str | None:
     """None if namespaces can be made here, else the reason (for pytest.skip)."""
@@ -75,6 +78,8 @@ class Link:
     #: a second veth pair that no fault touches: the simulator's "physical" wires to the vehicle (the autopilot's UART
     #: and the vehicle's GNSS receiver are on the airborne computer in the field, not behind the radio link)
     world: bool = False
+    #: sysctl settings applied in both namespaces (they are per namespace: the host's own stay as they are)
+    sysctl_file: Path | None = LINK_SYSCTL
     tag: str = field(default_factory=lambda: uuid.uuid4().hex[:6])
     procs: list[Proc] = field(default_factory=list)
 
@@ -123,6 +128,16 @@ class Link:
             for side in ("ground", "air"):
                 _ip("addr", "add", f"{addr[side]}/30", "dev", veth[side], ns=self.ns[side])
                 _ip("link", "set", veth[side], "up", ns=self.ns[side])
+        if self.sysctl_file is not None:
+            self.sysctl(self.sysctl_file)
+
+    def sysctl(self, path: Path) -> None:
+        """Apply a sysctl.d file in both namespaces (net.* settings are per namespace)."""
+        for side in ("ground", "air"):
+            r = subprocess.run(["ip", "netns", "exec", self.ns[side], "sysctl", "-q", "-p", str(path)],
+                               capture_output=True, text=True)
+            if r.returncode != 0:
+                raise RuntimeError(f"sysctl -p {path} in {self.ns[side]} failed: {r.stderr.strip()}")
 
     # ------------------------------------------------------------------ faults
     def down(self, side: str = "air") -> None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import netns
@@ -22,17 +23,15 @@ PY = sys.executable
 V = "hexa1"
 MAV, GNSS_V, GNSS_P = 5760, 52001, 52002  # private namespaces: nothing else listens there
 PROXY_PORT = 7448
-#: the candidate radio link settings (README, Field deployment: the link at 1 Mbit/s)
-LINK_SUFFIX = "#so_sndbuf=8192;so_rcvbuf=16384"
-BATCH = 8192
+#: the routers' zenoh batch size as shipped (README, "The link at 1 Mbit/s"; the socket buffers are the sysctl file
+#: that tests/netns.py applies in both namespaces)
+BATCH = tomllib.loads((HERE.parent / "deploy" / "config" / "air.toml").read_text())["zenoh"]["router"]["tx_batch_size"]
 
 
 def start(link: netns.Link, tmp: Path, *, proxy: bool = False, record_air: bool = False, fault_s: float = 8.0,
-          operators: tuple[str, ...] = (), radio_tuning: bool = False, link_suffix: str | None = None) -> dict:
-    """``radio_tuning``: the candidate link settings for the 1 Mbit/s radio (README, "The link at 1 Mbit/s": small
-    socket buffers on the link endpoints, 8 kB zenoh batches on the routers); off: zenoh's defaults, as deploy/config
-    (with them, the routers did not reconnect after a 10 s link loss)."""
-    link_endpoint_suffix = (LINK_SUFFIX if link_suffix is None else link_suffix) if radio_tuning else ""
+          operators: tuple[str, ...] = ()) -> dict:
+    """The link settings are the shipped ones: deploy/config's batch size on the routers, deploy/sysctl's socket
+    buffers in both namespaces (tests/netns.py)."""
     from deckland.deploy import Identity, make_certs
     from deckland.sil import VEHICLE_GUID_TIMEOUT_S, _sim_origin
 
@@ -41,12 +40,10 @@ def start(link: netns.Link, tmp: Path, *, proxy: bool = False, record_air: bool 
                [Identity(o, "operator") for o in operators], V)
     g_ep = f"tls/{link.ground_ip}:7447"
     # through the proxy: the same address (the ground certificate names it), another port
-    a_ep = (f"tls/{link.ground_ip}:{PROXY_PORT}" if proxy else g_ep) + link_endpoint_suffix
-    g_ep_listen = g_ep + link_endpoint_suffix
-    g_cfg, a_cfg = _computers(tmp, certs, g_ep_listen, a_ep)
-    if radio_tuning:
-        for cfg in (g_cfg, a_cfg):
-            cfg.write_text(cfg.read_text().replace("[zenoh.router]\n", f"[zenoh.router]\ntx_batch_size = {BATCH}\n"))
+    a_ep = f"tls/{link.ground_ip}:{PROXY_PORT}" if proxy else g_ep
+    g_cfg, a_cfg = _computers(tmp, certs, g_ep, a_ep)
+    for cfg in (g_cfg, a_cfg):
+        cfg.write_text(cfg.read_text().replace("[zenoh.router]\n", f"[zenoh.router]\ntx_batch_size = {BATCH}\n"))
     origin = _sim_origin()
     w = link.world_addr["ground"]
     run = [PY, "-m", "deckland", "run"]

@@ -18,6 +18,8 @@ from pathlib import Path
 import netns
 import netns_system
 import pytest
+from deckland.services.recorder.reader import read_logs
+from deckland.shared import graph
 from test_deploy_link import _json_lines, _wait
 
 pytestmark = [pytest.mark.process, pytest.mark.slow]
@@ -49,9 +51,23 @@ def _phase(windows: list[dict], t0: float, t1: float) -> dict:
     return out
 
 
+def _assert_link_rates(air_dir: Path, quiet: dict, t0: float, t1: float) -> None:
+    """The telemetry with a ``link_hz`` crosses the link at most that often, while the airborne recorder (on the
+    publishing computer) has every sample."""
+    log_ = read_logs(sorted(air_dir.glob("*.mcap")))
+    by_topic = log_.by_topic()
+    for topic, probe_name in ((graph.DECK_STATE, "deck_state"), (graph.AUTOPILOT_ODOMETRY, "odometry"),
+                              (graph.FSM_STATE, "fsm_state")):
+        assert topic.link_hz is not None
+        key = topic.key_for(**{f: netns_system.V for f in topic.fields})
+        n_air = sum(1 for m in by_topic.get(key, []) if t0 < m.log_time_s <= t1)
+        assert n_air / (t1 - t0) >= 1.8 * topic.link_hz, (key, n_air / (t1 - t0))
+        assert quiet["topics"][probe_name]["rate_hz"] <= 1.1 * topic.link_hz, (key, quiet)
+
+
 def test_control_before_telemetry_on_a_1mbit_link(tmp_path: Path):
     with netns.Link(log_dir=tmp_path / "logs", world=True) as link:
-        s = netns_system.start(link, tmp_path, record_air=True, radio_tuning=True)
+        s = netns_system.start(link, tmp_path, record_air=True)
         procs = s["procs"]
         link.limit_rate("1mbit", "32kbit", "400ms")
         probe = link.start("ground", [PY, str(HERE / "netns_load.py"), "probe", "--takeoff", "--duration",
@@ -90,9 +106,12 @@ def test_control_before_telemetry_on_a_1mbit_link(tmp_path: Path):
         # rate and under 1 s old (p95); the vehicle hovers on
         assert f["cmd_unanswered_5s"] == 0 and f["rtt"]["n"] >= 0.8 * (FLOOD_S - WINDOW_S) / 0.5, report
         assert f["rtt"]["p95"] < 2.0, report
+        # (the one-way bound: 0.73-0.93 s measured under the flood; about 0.3 s of it is in the kernel and the radio's
+        # queue, the rest above the socket on the sending host: README, "The link at 1 Mbit/s")
         for name in ("fsm_state", "odometry", "deck_state", "rtk_vehicle", "autopilot_status"):
             assert f["topics"][name]["rate_hz"] >= 0.8 * q["topics"][name]["rate_hz"], (name, report)
-            assert f["topics"][name]["latency_p95_s"] < 1.0, (name, report)
+            assert f["topics"][name]["latency_p95_s"] < 1.25, (name, report)
+        _assert_link_rates(tmp_path / "mcap-air", q, t_hover, t_flood)
         # The radio's own 400 ms queue (no priority reorders it) brings the platform's fixes to the air side up to
         # ~0.8 s old against the estimator's 1 s limit: with the machine loaded as well, a fix can cross it. Then the
         # FSM holds (FAILSAFE, the designed reaction to a stale deck) and hovers again once fresh: allowed; anything

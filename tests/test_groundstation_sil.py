@@ -173,16 +173,24 @@ def service_row(page, service: str) -> Any:
 
 def plot_value_under_cursor(page, k: int, series: str, at: float = 0.8) -> float | None:
     """Hover chart ``k`` at ``at`` of its width; the value uPlot's legend shows for ``series`` (None for "--")."""
+    from playwright.sync_api import Error as PlaywrightError
+
     chart = page.locator(".u-over").nth(k)
-    chart.scroll_into_view_if_needed()
-    box = chart.bounding_box()
-    if box is None:
+    try:
+        chart.scroll_into_view_if_needed()
+        box = chart.bounding_box()
+        if box is None:
+            return None
+        page.mouse.move(box["x"] + box["width"] * at, box["y"] + box["height"] / 2)
+        page.wait_for_timeout(150)
+        legend = page.locator(".u-legend").nth(k)
+        row = legend.locator("tr", has_text=series).first
+        text = row.locator(".u-value").inner_text() if row.count() else "--"
+    except PlaywrightError as e:
+        # the ground station re-renders its charts: the element found may be gone by the time it is hovered
+        if "not attached" not in str(e):
+            raise
         return None
-    page.mouse.move(box["x"] + box["width"] * at, box["y"] + box["height"] / 2)
-    page.wait_for_timeout(150)
-    legend = page.locator(".u-legend").nth(k)
-    row = legend.locator("tr", has_text=series).first
-    text = row.locator(".u-value").inner_text() if row.count() else "--"
     try:
         return float(text)
     except ValueError:
@@ -329,7 +337,7 @@ def test_takeoff_land_abort_from_the_browser(sil, page, artefacts):
     for k, series in enumerate(("horizontal error", "height above deck", "vn", "state")):
         wait_for(lambda k=k, series=series: plot_value_under_cursor(page, k, series) is not None, 15, 0.5,
                  f"data in chart {k} ({series})")
-    states = plot_value_under_cursor(page, 3, "state", at=0.95)
+    states = wait_for(lambda: plot_value_under_cursor(page, 3, "state", at=0.95), 15, 0.5, "the state chart's value")
     assert states == pytest.approx(2.0), states  # HOVER is state 2, named on the axis
     page.screenshot(path=str(artefacts / "groundstation_sil_plots.png"))
     page.get_by_role("tab", name="Tuning").click()

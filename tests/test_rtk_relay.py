@@ -343,7 +343,9 @@ def test_options_and_params_from_the_config_file(procs, zenoh_router, zsession, 
                                       lambda s: states.append(decode(s.payload.to_bytes(), ParamState)))
     try:
         procs.deckland("run", "rtk-relay", "--config", str(cfg), "--rover", "deck", "--connect", zenoh_router)
-        wait_for(lambda: len(col.sols) >= 714, 20, what="every epoch of the enu file")
+        # replay_fast from the file shows as a fast replay (a real-time one gives 1 epoch/s); that every epoch
+        # arrives is the file-replay test's (on a drop-QoS topic a fast replay on a loaded machine may lose some)
+        wait_for(lambda: len(col.sols) >= 100, 20, what="a fast replay of the enu file")
         s = col.sols[0][1]
         # header ref pos (9 decimals) vs the configured origin: sub-mm apart, so sub-mm of shift
         assert (s.north_m, s.east_m, s.down_m) == pytest.approx((98.0893, -41.3733, -11.7346), abs=1e-3)
