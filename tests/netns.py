@@ -11,13 +11,16 @@ namespaces) is removed by ``close()``, which the context manager calls even when
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
 import os
 import random
 import shutil
 import signal
 import subprocess
+import sys
 import threading
+import time
 import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -42,6 +45,19 @@ def available() -> str | None:
         return f"cannot create a network namespace: {r.stderr.strip()}"
     subprocess.run(["ip", "netns", "del", probe], capture_output=True)
     return None
+
+
+_EMIT_LOCK = threading.Lock()
+
+
+def emit(**kw: object) -> None:
+    """One JSON line on stdout, the helper scripts' report to their test. Whole lines under a lock: zenoh calls back
+    from several threads, and print() writes the text and its newline separately (two events glued on one line were
+    lost to the test's line parser)."""
+    line = json.dumps({"t": time.time(), **kw}) + "\n"
+    with _EMIT_LOCK:
+        sys.stdout.write(line)
+        sys.stdout.flush()
 
 
 def _ip(*args: str, ns: str | None = None, check: bool = True) -> subprocess.CompletedProcess:

@@ -10,7 +10,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import threading
 import time
@@ -26,10 +25,7 @@ from deckland.shared.messages import (
     force_disarm_confirmation,
 )
 from deckland.shared.zenoh_config import TlsSettings, ZenohSettings, open_session
-
-
-def emit(**kw: object) -> None:
-    print(json.dumps({"t": time.time(), **kw}), flush=True)
+from netns import emit
 
 
 def main() -> int:

@@ -15,6 +15,7 @@ import threading
 import time
 import uuid
 
+import netns
 from deckland.shared import keys
 from deckland.shared.codec import decode, encode
 from deckland.shared.messages import (
@@ -73,11 +74,9 @@ def send(a: argparse.Namespace) -> int:
 
 def observe(a: argparse.Namespace) -> int:
     session = open_session(_settings(a))
-    lock = threading.Lock()
 
     def emit(kind: str, body: dict) -> None:
-        with lock:
-            print(json.dumps({"kind": kind, "t": time.time(), **body}), flush=True)
+        netns.emit(kind=kind, **body)
 
     def on_cmd(sample) -> None:
         m = decode(sample.payload.to_bytes(), CommandResult)

@@ -27,12 +27,10 @@ from deckland.shared import graph, keys
 from deckland.shared.codec import decode, encode
 from deckland.shared.messages import CommandResult, FsmState, OperatorCommand
 from deckland.shared.zenoh_config import ZenohSettings, open_session
+from netns import emit
 
 log = logging.getLogger("netns_load")
 
-
-def emit(**kw: object) -> None:
-    print(json.dumps({"t": time.time(), **kw}), flush=True)
 
 
 def _stats(xs: list[float]) -> dict[str, float]:

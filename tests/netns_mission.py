@@ -9,7 +9,6 @@ and a last line with the outcome.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import threading
 import time
@@ -19,6 +18,7 @@ from deckland.shared import keys
 from deckland.shared.codec import decode, encode
 from deckland.shared.messages import CommandResult, ContactEvent, FsmState, OperatorCommand, SimTruth
 from deckland.shared.zenoh_config import ZenohSettings, open_session
+from netns import emit
 
 
 def main() -> int:
@@ -32,9 +32,6 @@ def main() -> int:
     v = a.vehicle
     lock = threading.Lock()
     st: dict = {"fsm": None, "contact": None, "results": {}, "truth_t": 0.0, "land_t": None}
-
-    def emit(**kw) -> None:
-        print(json.dumps({"t": time.time(), **kw}), flush=True)
 
     def on_fsm(sample) -> None:
         m = decode(sample.payload.to_bytes(), FsmState)

@@ -13,7 +13,6 @@ Prints one JSON line per event (listening, connection, fault start/end) with UNI
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import selectors
 import signal
@@ -22,11 +21,10 @@ import sys
 import threading
 import time
 
+from netns import emit
+
 log = logging.getLogger("netns_proxy")
 
-
-def emit(**kw: object) -> None:
-    print(json.dumps({"t": time.time(), **kw}), flush=True)
 
 
 class Proxy:

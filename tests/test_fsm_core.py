@@ -556,9 +556,26 @@ def test_touchdown_leaving_the_deck_radius_aborts():
     r.until(in_state(State.TOUCHDOWN), 90, "TOUCHDOWN")
     r.w.error_m = 1.7
     r.until(in_state(State.ABORT), 2, "ABORT")
-    assert "deck radius" in r.fsm.reason
+    assert "deck's edge" in r.fsm.reason
     r.run(1.0)
     assert r.out.state.descent_rate_mps < 0 and not r.out.state.touchdown
+
+
+@pytest.mark.parametrize(("fraction", "error_m", "goes_around"),
+                         [(0.8, 1.1, False), (0.8, 1.3, True), (1.0, 1.3, False), (1.0, 1.6, True)])
+def test_touchdown_goes_around_at_its_edge_fraction_of_the_deck(fraction, error_m, goes_around):
+    """The go-around comes at touchdown_edge_fraction of the 1.5 m deck radius, before the vehicle is past the edge."""
+    p = FsmParams(touchdown_descent_mps=0.1, final_hold_s=0.5, permission_policy="thesis", deck_radius_m=1.5,
+                  touchdown_edge_fraction=fraction)
+    r = Run(p)
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.TOUCHDOWN), 90, "TOUCHDOWN")
+    r.w.error_m = error_m
+    r.run(1.5)
+    assert (r.state() == State.ABORT) == goes_around, (r.state(), r.fsm.reason)
+    if goes_around:
+        assert f"{fraction:g} of the 1.5 m radius" in r.fsm.reason
 
 
 def test_touchdown_timeout_without_contact_aborts():

@@ -332,6 +332,18 @@ def test_quiescent_window_refuses_a_push_into_fast_heave_and_permits_a_quiet_one
     assert n_off > 0 and n_on == 0, (n_off, n_on)
 
 
+def test_quiescent_window_takes_the_mean_push_limit_in_place_of_its_own():
+    """A deck falling at 0.85 m/s passes quiescent_max_heave_rate_mps 1.0; given a limit of 0.8 (the mean push's,
+    mean_push_max_heave_rate_mps) it does not, and the reason names that limit."""
+    from deckland.services.fsm.policies import quiescent_window
+
+    deck = deck_at(T0, lambda t: 0.85 * (t - T0))
+    p = FsmParams(quiescent_max_heave_rate_mps=1.0, mean_push_max_heave_rate_mps=0.8)
+    assert quiescent_window(p, deck, 0.0, 3.0)[0]
+    ok, why = quiescent_window(p, deck, 0.0, 3.0, max_rate_mps=p.mean_push_max_heave_rate_mps)
+    assert not ok and "> 0.80" in why, why
+
+
 def test_quiescent_window_widens_with_the_forecast_band():
     """A forecast whose heave rate is 0.8 m/s passes the 1.0 m/s limit with no band; a published sigma of 1 m
     (x omega, 0.3 rad/s for a forecast without oscillation) pushes it over; quiescent_sigma_gain 0 ignores the band."""

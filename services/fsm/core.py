@@ -962,8 +962,8 @@ class LandingFsm:
                            "detector")
             self._after_contact(now, h)
             return
-        out_s = self._timer("outside_deck", g.horizontal_error_m is None
-                            or g.horizontal_error_m > p.deck_radius_m, dt)
+        edge_m = p.touchdown_edge_fraction * p.deck_radius_m
+        out_s = self._timer("outside_deck", g.horizontal_error_m is None or g.horizontal_error_m > edge_m, dt)
         if not hl.data_ok:
             # unhealthy data: FAILSAFE (climb to the small cylinder's top, land flag cleared: a new land command
             # is needed), not a go-around that would descend again by itself once the data is back
@@ -973,8 +973,8 @@ class LandingFsm:
         elif self._window_closed(h, rate, dt, now):
             pass  # gone around
         elif out_s > p.small_cylinder_exit_s or (out_s > 0 and p.small_cylinder_exit_s == 0):
-            self._fail(f"left the deck radius before contact (error "
-                       f"{g.horizontal_error_m or math.nan:.1f} m > {p.deck_radius_m:g} m)", now)
+            self._fail(f"near the deck's edge before contact (error {g.horizontal_error_m or math.nan:.2f} m > "
+                       f"{edge_m:.2f} m, {p.touchdown_edge_fraction:g} of the {p.deck_radius_m:g} m radius)", now)
         elif elapsed > p.touchdown_timeout_s:
             self._fail(f"no contact within {p.touchdown_timeout_s:g} s", now)
 

@@ -87,6 +87,10 @@ class FsmParams(Params, kw_only=True):
                                                     "TOUCHDOWN (defect (b))")] = True
     touchdown_go_around: Annotated[bool, Bool("TOUCHDOWN may go around (leaving the deck radius, timeout); off (thesis): no way "
                                               "back (only lost data still aborts)")] = True
+    touchdown_edge_fraction: Annotated[float, Float("1", 0.3, 1.0, "touchdown_go_around: TOUCHDOWN goes around when the "
+                                                    "horizontal error passes this fraction of deck_radius_m before "
+                                                    "contact (1.0: only once off the deck; lower: before a gust "
+                                                    "carries the vehicle past the edge)")] = 0.8
 
     # ---------------------------------------------------------------- per-state timeouts (each has a defined exit)
     takeoff_timeout_s: Annotated[float, Float("s", 5.0, 300.0,
@@ -257,6 +261,11 @@ class FsmParams(Params, kw_only=True):
                                                     "enough to follow); 0: the fixed-rate descent to the contact")] = 1.5
     mean_push_closing_mps: Annotated[float, Float("m/s", 0.05, 2.0, "mean_push_sync_height_m: the push's descent rate "
                                                   "relative to the deck below it (the closing speed aimed at)")] = 0.4
+    mean_push_max_heave_rate_mps: Annotated[float, Float("m/s", 0.05, 5.0, "mean_push_sync_height_m: the quiescent "
+                                                         "window's heave-rate limit for the push from the mean hold "
+                                                         "(quiescent_max_heave_rate_mps is the other pushes'; 0.8-0.9 "
+                                                         "here: fewer hard landings at sea state 5, fewer landings at "
+                                                         "6: README)")] = 1.0
 
     def __post_init__(self) -> None:
         problems = []

@@ -87,12 +87,13 @@ def forecast_omega_radps(fc: list[float], dt: float) -> float:
 
 
 def quiescent_window(params: FsmParams, deck: DeckState, t0_s: float, t1_s: float,
-                     tolerance: float = 1.0) -> tuple[bool, str]:
+                     tolerance: float = 1.0, max_rate_mps: float | None = None) -> tuple[bool, str]:
     """Is ``[t0_s, t1_s]`` (seconds after ``deck.sample_time_s``) a quiescent period of the forecast: the deck's
     |heave rate| + band <= ``quiescent_max_heave_rate_mps`` and |heave acceleration| + band * omega <=
     ``quiescent_max_heave_accel_mps2`` throughout (band = ``forecast_sigma_m`` x omega x ``quiescent_sigma_gain``,
-    omega: :func:`forecast_omega_radps`), each limit times ``tolerance``. Checked up to the forecast's end (a longer push is
-    checked as far as it is forecast)."""
+    omega: :func:`forecast_omega_radps`), each limit times ``tolerance``; ``max_rate_mps`` in place of the heave-rate
+    limit (the push from the mean hold has its own). Checked up to the forecast's end (a longer push is checked as
+    far as it is forecast)."""
     fc, dt, sg = deck.forecast_down_m, deck.forecast_step_s, deck.forecast_sigma_m
     n_seg = len(fc) - 1
     if n_seg < 1 or dt <= 0.0:
@@ -111,7 +112,7 @@ def quiescent_window(params: FsmParams, deck: DeckState, t0_s: float, t1_s: floa
         if prev is not None:
             max_acc = max(max_acc, abs(vd - prev) / dt + band * w)
         prev = vd
-    lim_rate = params.quiescent_max_heave_rate_mps * tolerance
+    lim_rate = (params.quiescent_max_heave_rate_mps if max_rate_mps is None else max_rate_mps) * tolerance
     lim_acc = params.quiescent_max_heave_accel_mps2 * tolerance
     if max_rate > lim_rate:
         return False, f"no quiescent window: heave rate up to {max_rate:.2f} m/s > {lim_rate:.2f}"
@@ -249,7 +250,8 @@ class PredictivePermission:
                     close = max(p.mean_push_closing_mps, 0.05)
                     t_c = t + sync / close
                     self.contact_in_s, self.closing_mps = t_c - t0, close
-                    ok, why = quiescent_window(p, deck, t, t_c + p.contact_margin_s, tolerance)
+                    ok, why = quiescent_window(p, deck, t, t_c + p.contact_margin_s, tolerance,
+                                               p.mean_push_max_heave_rate_mps)
                     return ok, f"push at {rate:.2f} m/s, within {sync:.1f} m in {t - t0:.1f} s: {why}"
                 band = p.quiescent_sigma_gain * forecast_omega_radps(fc, dt) * (sg[k + 1] if k + 1 < len(sg) else 0.0)
                 closing = v - deck_vd
