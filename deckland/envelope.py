@@ -199,6 +199,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--waves-from-bow", type=float, default=None, metavar="DEG",
                    help="--shol: the waves come from this direction relative to the bow (default: the profile's "
                    "[sim] wave_from_deg against its ship_heading_deg; the defaults: 0, head seas)")
+    w = p.add_argument_group("recovery course (the grid sweep)")
+    w.add_argument("--wind-off-bow", type=float, default=None, metavar="DEG",
+                   help="the ship steered for the recovery: every landing's true wind blows from DEG clockwise off "
+                   "the bow (180: downwind, the least wind over the deck) on the straight route; default: the "
+                   "wind direction drawn from each landing's seed on the profile's route")
     c = p.add_argument_group("running")
     c.add_argument("--cluster", default=None, metavar="ADDRESS",
                    help="run the landings on a Dask distributed scheduler (e.g. tcp://10.0.0.5:8786)")
@@ -268,6 +273,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--directions must be in [0, 360) deg from the bow")
     if (args.directions is not None or args.waves_from_bow is not None) and not shol:
         parser.error("--directions and --waves-from-bow need --shol")
+    if args.wind_off_bow is not None and (shol or not 0.0 <= args.wind_off_bow < 360.0):
+        parser.error("--wind-off-bow takes a bearing in [0, 360) deg from the bow, and not with --shol "
+                     "(--shol flies every --directions)")
     max_seeds_cli = _pick(args.max_seeds, grid, "max_seeds", None)
     if max_seeds_cli is not None and not args.sequential:
         parser.error("--max-seeds needs --sequential")
@@ -291,6 +299,8 @@ def main(argv: list[str] | None = None) -> int:
     shol_info: dict[str, Any] | None = None
     if shol:
         profiles = [shol_profile(p, args.waves_from_bow) for p in profiles]
+    elif args.wind_off_bow is not None:
+        profiles = [steered_profile(p, args.wind_off_bow) for p in profiles]
     plans = _plans(profiles, winds, seas, directions if shol else None, base_seed=args.seed,
                    deck_radius=deck_radius, timeout_s=timeout_s)
     settings = {"profiles": profiles, "deck_radius_m": deck_radius, "timeout_s": timeout_s, "base_seed": args.seed,
@@ -338,7 +348,7 @@ def main(argv: list[str] | None = None) -> int:
             "new_landings": res.new_landings, "resumed_landings": len(store.results) - res.new_landings,
             "cluster": args.cluster, "profiles": [p["name"] for p in profiles], "winds": winds, "sea_states": seas,
             "seeds": n_seeds, "sequential": args.sequential, "max_seeds": max_seeds if args.sequential else None,
-            "base_seed": args.seed, "interrupted": res.interrupted}
+            "base_seed": args.seed, "interrupted": res.interrupted, "wind_off_bow_deg": args.wind_off_bow}
     if shol:
         meta["directions"] = directions
         shol_info = _shol_summary(profiles, cells, seas, base_seed=args.seed)
@@ -415,9 +425,17 @@ def shol_profile(profile: dict[str, Any], waves_from_bow_deg: float | None = Non
         p["sim"] = sim
     ls = dict(p.get("lockstep", {}))
     if ls.get("route", "straight") != "straight":
-        log.info("--shol: %s flies the straight route (relative wind needs a constant heading)", p["name"])
+        log.info("%s flies the straight route (a relative wind needs a constant heading)", p["name"])
     ls["route"] = "straight"
     p["lockstep"] = ls
+    return p
+
+
+def steered_profile(profile: dict[str, Any], wind_off_bow_deg: float) -> dict[str, Any]:
+    """The profile with the ship steered for the recovery, as ships are (a chosen relative wind, a steady course):
+    the straight route and ``[lockstep] wind_off_bow_deg``; the waves keep their bearing off the bow."""
+    p = shol_profile(profile)
+    p["lockstep"]["wind_off_bow_deg"] = float(wind_off_bow_deg) % 360.0
     return p
 
 

@@ -42,8 +42,16 @@ from deckland.shared.zenoh_config import ZenohSettings, open_session
 
 log = logging.getLogger("deckland.sil")
 
-#: GUID_TIMEOUT deckland's vehicles are set to (ArduPilot's default 3 s flies a stale setpoint too long near a deck)
-VEHICLE_GUID_TIMEOUT_S = 1.0
+#: How deckland's vehicles are configured, as the emulation's SimParams (ArduPilot's names in ardupilot_params):
+#: GUID_TIMEOUT 1 s (ArduPilot's default 3 s flies a stale setpoint too long near a deck) and WPNAV_ACCEL_Z
+#: 2.5 m/s^2 (ArduPilot's default 1 m/s^2 cannot follow a deck heaving at sea state 5). The default profile's [sim]
+#: says the same (tests/test_envelope_cli.py holds them equal); real SITL gets them in deckland.parm.
+VEHICLE_PARAMS: dict[str, float] = {"guided_timeout_s": 1.0, "accel_z_mps2": 2.5}
+
+
+def vehicle_param_args() -> list[str]:
+    """``--param`` options configuring the emulated vehicle as deckland's vehicles are (:data:`VEHICLE_PARAMS`)."""
+    return [a for k, v in VEHICLE_PARAMS.items() for a in ("--param", f"{k}={v:g}")]
 
 OUTCOMES = ("landed", "hard_landing", "missed_deck", "crashed", "timeout", "aborted")
 
@@ -121,15 +129,24 @@ def ardupilot_defaults_beside(binary: Path) -> list[Path]:
     return []
 
 
+def vehicle_ardupilot_params() -> dict[str, float]:
+    """The ArduCopter parameters deckland sets on every vehicle it flies, real or SITL (ArduPilot's names and units);
+    ``deploy/ardupilot/deckland-vehicle.parm`` is this list for a field vehicle (tests hold them equal)."""
+    return {
+        "GUID_TIMEOUT": VEHICLE_PARAMS["guided_timeout_s"],  # s: at most the gateway's max_guid_timeout_s (1 s)
+        "WPNAV_ACCEL_Z": VEHICLE_PARAMS["accel_z_mps2"] * 100.0,  # cm/s^2: GUIDED follows the heaving deck
+        "SYSID_MYGCS": GATEWAY_SYSID,  # the GCS failsafe watches the gateway's HEARTBEAT
+        "FS_GCS_ENABLE": 5,  # LAND (the gateway refuses RTL-type actions: home is where the ship was)
+        "FS_GCS_TIMEOUT": 5,  # s: five gateway heartbeat periods
+    }
+
+
 def deckland_sitl_params(hover_thrust: float) -> dict[str, float]:
     """The parameters deckland sets on ArduCopter SITL flying the sim's vehicle (after ArduPilot's defaults)."""
     return {
         "FRAME_CLASS": 2,  # HEXA (json_backend.HEXA_X)
         "FRAME_TYPE": 1,  # X
-        "GUID_TIMEOUT": 1,  # s: at most the gateway's max_guid_timeout_s (1 s)
-        "SYSID_MYGCS": GATEWAY_SYSID,  # the GCS failsafe watches the gateway's HEARTBEAT
-        "FS_GCS_ENABLE": 5,  # LAND (the gateway refuses RTL-type actions: home is where the ship was)
-        "FS_GCS_TIMEOUT": 5,  # s: five gateway heartbeat periods
+        **vehicle_ardupilot_params(),
         "MOT_THST_HOVER": round(hover_thrust, 4),  # the sim's airframe (MOT_HOVER_LEARN refines it)
         "MOT_BAT_VOLT_MAX": 0,  # no battery compensation: the sim's rotors do not sag with the voltage
         "SIM_RATE_HZ": 400,  # JSON frames per second = the copter loop rate (the Python physics keeps up)
@@ -281,8 +298,8 @@ class Launcher:
                     out += [flag, str(val)]
             return out + ["--param", f"gusts={'true' if a.gusts else 'false'}", "--param",
                           f"turbulence={a.turbulence}", "--param", f"deck_radius_m={a.deck_radius}",
-                          # the emulated vehicle is configured as deckland's vehicles are (README: GUID_TIMEOUT 1 s)
-                          "--param", f"guided_timeout_s={VEHICLE_GUID_TIMEOUT_S}", *self.boot_args()]
+                          # the emulated vehicle is configured as deckland's vehicles are (README, VEHICLE_PARAMS)
+                          *vehicle_param_args(), *self.boot_args()]
         if node == "fsm":
             return ["--param", f"hover_height_m={a.hover_height}", "--param", f"deck_radius_m={a.deck_radius}"]
         if node == "groundstation" and self.log_dir:

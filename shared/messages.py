@@ -540,6 +540,8 @@ class AutopilotParams(Message, kw_only=True):
     angle_max_deg: Annotated[ApFloat | None, M("ANGLE_MAX: largest lean angle", "deg")] = None
     land_speed_mps: Annotated[ApFloat | None, M("LAND_SPEED: final descent rate of LAND", "m/s")] = None
     wpnav_speed_dn_mps: Annotated[ApFloat | None, M("WPNAV_SPEED_DN: descent speed limit (GUIDED too)", "m/s")] = None
+    wpnav_accel_z_mps2: Annotated[ApFloat | None, M("WPNAV_ACCEL_Z: vertical acceleration limit (GUIDED too): how "
+                                                    "fast the vehicle can follow a heaving deck", "m/s^2")] = None
     fs_gcs_enable: Annotated[ApInt | None, _doc("FS_GCS_ENABLE: GCS failsafe action (0 disabled, 5 LAND, ...)")] = None
     fs_gcs_timeout_s: Annotated[ApFloat | None, M("FS_GCS_TIMEOUT: GCS failsafe delay", "s")] = None
     fs_ekf_action: Annotated[ApInt | None, _doc("FS_EKF_ACTION: EKF failsafe action (1 LAND, 2 ALT_HOLD, 3 LAND)")] = None

@@ -33,7 +33,7 @@ def start(link: netns.Link, tmp: Path, *, proxy: bool = False, record_air: bool 
     """The link settings are the shipped ones: deploy/config's batch size on the routers, deploy/sysctl's socket
     buffers in both namespaces (tests/netns.py)."""
     from deckland.deploy import Identity, make_certs
-    from deckland.sil import VEHICLE_GUID_TIMEOUT_S, _sim_origin
+    from deckland.sil import _sim_origin, vehicle_param_args
 
     certs = tmp / "certs"
     make_certs(certs, [Identity("hexa1-air", "air")], [Identity("ground", "ground", [link.ground_ip])],
@@ -62,8 +62,7 @@ def start(link: netns.Link, tmp: Path, *, proxy: bool = False, record_air: bool 
     procs += [*routers,
               link.start("ground", [*run, "sim", *cg, "--host", w, "--mavlink-port", str(MAV), "--gnss-vehicle-port",
                                     str(GNSS_V), "--gnss-platform-port", str(GNSS_P), "--seed", "1",
-                                    "--param", "gusts=false", "--param",
-                                    f"guided_timeout_s={VEHICLE_GUID_TIMEOUT_S}"], "sim")]
+                                    "--param", "gusts=false", *vehicle_param_args()], "sim")]
     time.sleep(1.0)
     procs += [
         link.start("ground", [*run, "rtk-relay", *cg, "--rover", "platform", "--format", "llh", "--source",

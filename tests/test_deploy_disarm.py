@@ -36,7 +36,7 @@ if _reason:
 
 def test_force_disarm_at_altitude(tmp_path: Path):
     from deckland.deploy import Authority, Identity, make_certs, write_identity
-    from deckland.sil import VEHICLE_GUID_TIMEOUT_S
+    from deckland.sil import vehicle_param_args
 
     with netns.Link(log_dir=tmp_path / "logs", world=True) as link:
         certs = tmp_path / "certs"
@@ -54,7 +54,7 @@ def test_force_disarm_at_altitude(tmp_path: Path):
         procs = [*routers,
                  link.start("ground", [*run, "sim", "--config", str(g_cfg), "--vehicle", V, "--host", w,
                                        "--mavlink-port", str(MAV), "--seed", "1", "--param", "gusts=false",
-                                       "--param", f"guided_timeout_s={VEHICLE_GUID_TIMEOUT_S}"], "sim")]
+                                       *vehicle_param_args()], "sim")]
         time.sleep(1.0)
         procs.append(link.start("air", [*run, "mavlink-gateway", "--config", str(a_cfg), "--vehicle", V,
                                         "--autopilot", f"tcp:{w}:{MAV}"], "mavlink-gateway"))

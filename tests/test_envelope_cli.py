@@ -145,3 +145,64 @@ def test_ctrl_c_keeps_the_finished_cells(tmp_path):
     assert doc["interrupted"] is True
     assert 1 <= len(doc["cells"]) < 9
     assert all(c["n"] == 1 for c in doc["cells"])
+
+
+def test_steered_profile_sets_the_recovery_course_and_leaves_the_original():
+    from deckland.envelope import steered_profile
+
+    base = load_profile("default")
+    p = steered_profile(base, 180.0)
+    assert p["lockstep"]["wind_off_bow_deg"] == 180.0 and p["lockstep"]["route"] == "straight"
+    assert "wind_off_bow_deg" not in base.get("lockstep", {})  # the loaded profile is not changed
+    assert steered_profile(base, 370.0)["lockstep"]["wind_off_bow_deg"] == pytest.approx(10.0)
+
+
+@pytest.mark.process
+def test_wind_off_bow_steers_every_landing(tmp_path):
+    """--wind-off-bow 180: every landing's true wind blows from astern of the ship's heading (0), straight route."""
+    out = tmp_path / "steer"
+    p = subprocess.run([sys.executable, "-m", "deckland", "envelope", "--winds", "6", "--sea-states", "0",
+                        "--seeds", "2", "--workers", "2", "--wind-off-bow", "180", "--no-progress", "--out", str(out)],
+                       capture_output=True, text=True, timeout=300, cwd=REPO)
+    assert p.returncode == 0, p.stderr[-3000:]
+    rows = [json.loads(x) for x in (out / "landings.jsonl").read_text().splitlines()]
+    header, landings = rows[0], [r["result"] for r in rows[1:]]
+    prof = header["header"]["settings"]["profiles"][0]
+    assert len(landings) == 2 and all(r["wind_from_deg"] == 180.0 for r in landings)
+    assert prof["lockstep"]["route"] == "straight" and prof["lockstep"]["wind_off_bow_deg"] == 180.0
+    assert json.loads((out / "envelope.json").read_text())["wind_off_bow_deg"] == 180.0
+
+
+@pytest.mark.parametrize("extra", [["--wind-off-bow", "360"], ["--wind-off-bow", "-10"],
+                                   ["--shol", "--wind-off-bow", "90"]])
+def test_bad_wind_off_bow_is_refused(extra, capsys):
+    from deckland.envelope import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--winds", "0", "--sea-states", "0", "--seeds", "1", *extra])
+    assert exc.value.code == 2 and "--wind-off-bow" in capsys.readouterr().err
+
+
+def test_the_default_profile_flies_the_vehicle_as_deckland_configures_it():
+    """One vehicle configuration: the default profile's [sim], `deckland sil`'s emulation options and the
+    deckland.parm written for real ArduCopter SITL (GUID_TIMEOUT 1 s, WPNAV_ACCEL_Z 250 cm/s^2)."""
+    from deckland.services.sim.ardupilot_params import SPECS
+
+    from deckland.sil import VEHICLE_PARAMS, deckland_sitl_params, vehicle_param_args
+
+    sim = load_profile("default")["sim"]
+    assert {k: sim[k] for k in VEHICLE_PARAMS} == VEHICLE_PARAMS
+    parm = deckland_sitl_params(0.39)
+    by_field = {s.field: s for s in SPECS if s.field}
+    for field, value in VEHICLE_PARAMS.items():
+        spec = by_field[field]
+        assert parm[spec.name] == pytest.approx(value * spec.scale), spec.name
+        assert f"{field}={value:g}" in vehicle_param_args()
+
+
+def test_the_field_vehicles_parameter_file_is_the_one_sitl_gets():
+    from deckland.sil import vehicle_ardupilot_params
+
+    text = (REPO / "deploy" / "ardupilot" / "deckland-vehicle.parm").read_text()
+    got = {k: float(v) for k, v in (ln.split() for ln in text.splitlines() if ln.strip() and not ln.startswith("#"))}
+    assert got == {k: float(v) for k, v in vehicle_ardupilot_params().items()}

@@ -1137,3 +1137,47 @@ def test_wind_check_needs_the_lean_limit_and_a_growing_error():
     assert not _leaning_run(FsmParams(wind_limit_check=False), 29.0, 0.5, angle_max_deg=30.0).fsm.wind_limited
     # ANGLE_MAX not read yet: lean_limit_default_deg (30)
     assert _leaning_run(FsmParams(), 29.0, 0.5, angle_max_deg=None).fsm.wind_limited
+
+
+def _with_wpnav_accel_z(r: Run, accel_mps2: float) -> None:
+    """The gateway's AutopilotParams with WPNAV_ACCEL_Z read (m/s^2) in every tick's inputs."""
+    from deckland.shared.messages import AutopilotParams
+
+    base = r.w.inputs
+
+    def inputs(commands=None):
+        inp = base(commands)
+        inp.autopilot_params = AutopilotParams(stamp_s=r.w.t, sample_time_s=r.w.t, wpnav_accel_z_mps2=accel_mps2)
+        return inp
+
+    r.w.inputs = inputs
+
+
+@pytest.mark.parametrize("accel, mean", [(2.5, False), (1.0, True)])
+def test_the_landing_is_sized_to_the_autopilots_wpnav_accel_z(accel, mean):
+    """Over a deck heaving 1.4 m (sigma 1 m): a vehicle whose WPNAV_ACCEL_Z follows the heave (deckland's 2.5 m/s^2)
+    holds over the raw deck in FINAL and the permission's vehicle model uses 2.5; ArduPilot's default 1 m/s^2 holds
+    over the mean deck, as before."""
+    r = Run(FsmParams(), heave_amp_m=1.4, heave_period_s=10.0)
+    r.w.filtered_is_mean = True
+    _with_wpnav_accel_z(r, accel)
+    r.to_hover()
+    assert r.fsm.vehicle_accel_mps2 == accel and r.fsm.policy.p.vehicle_max_accel_mps2 == accel
+    r.send("land")
+    r.until(in_state(State.FINAL), 120, "FINAL")
+    r.run(1.0)
+    assert r.out.state.use_filtered_deck is mean and r.fsm._mean_hold is mean
+
+
+def test_wpnav_accel_z_is_not_taken_when_switched_off_and_survives_a_parameter_change():
+    import msgspec
+
+    r = Run(FsmParams(vehicle_accel_from_autopilot=False))
+    _with_wpnav_accel_z(r, 2.5)
+    r.to_hover()
+    assert r.fsm.vehicle_accel_mps2 == 1.0 and r.fsm.policy.p.vehicle_max_accel_mps2 == 1.0
+    r.fsm.set_params(msgspec.structs.replace(r.fsm.p, vehicle_accel_from_autopilot=True))
+    assert r.fsm.vehicle_accel_mps2 == 2.5  # what the autopilot said is kept
+    r.fsm.set_params(msgspec.structs.replace(r.fsm.p, hover_height_m=14.0))  # another live change keeps it too
+    assert r.fsm.vehicle_accel_mps2 == 2.5 and r.fsm.policy.p.vehicle_max_accel_mps2 == 2.5
+    assert r.fsm.policy.p.hover_height_m == 14.0

@@ -406,3 +406,14 @@ def test_mean_push_without_sync_checks_the_closing_speed_at_contact():
     pol = PredictivePermission(p)
     assert pol.mean_push(still, T0, 2.0, 0.5, started=True)[0]
     assert pol.closing_mps == pytest.approx(0.5, abs=0.01) and pol.contact_in_s == pytest.approx(4.0, abs=0.1)
+
+
+def test_quiescent_window_never_asks_more_acceleration_than_the_vehicle_has():
+    """A deck accelerating at 1.5 m/s^2 is within quiescent_max_heave_accel_mps2 2.0 for a vehicle that follows
+    2.5 m/s^2 (deckland's WPNAV_ACCEL_Z), not for one limited to ArduPilot's default 1.0."""
+    from deckland.services.fsm.policies import quiescent_window
+
+    deck = deck_at(T0, lambda t: 0.75 * (t - T0) ** 2)  # down, accelerating at 1.5 m/s^2 from rest
+    assert quiescent_window(FsmParams(vehicle_max_accel_mps2=2.5), deck, 0.0, 0.6)[0]
+    ok, why = quiescent_window(FsmParams(vehicle_max_accel_mps2=1.0), deck, 0.0, 0.6)
+    assert not ok and "acceleration" in why and "> 1.00" in why, why

@@ -31,7 +31,7 @@ from test_sim_mavlink import Running, real_world, recv
 
 SITL_DEFAULTS = {"GUID_TIMEOUT": 3.0, "ANGLE_MAX": 3000.0, "FS_GCS_ENABLE": 0.0, "FS_EKF_ACTION": 1.0,
                  "FS_EKF_THRESH": 0.8, "LAND_SPEED": 50.0, "WPNAV_SPEED_DN": 150.0, "FS_GCS_TIMEOUT": 5.0,
-                 "SYSID_MYGCS": 255.0}  # a real ArduCopter 4.7.0-dev SITL's values (tests/data)
+                 "SYSID_MYGCS": 255.0, "WPNAV_ACCEL_Z": 100.0}  # a real ArduCopter 4.7.0-dev SITL's values (tests/data)
 
 
 # ---------------------------------------------------------------------------------------------- rules
@@ -99,6 +99,7 @@ def test_core_reads_publishes_and_gates_takeoff():
     assert out.params is not None and out.params.complete and not out.params.takeoff_allowed
     assert out.params.guid_timeout_s == 10.0 and out.params.angle_max_deg == 30.0
     assert out.params.wpnav_speed_dn_mps == 1.5 and out.params.fs_gcs_enable == 0
+    assert out.params.wpnav_accel_z_mps2 == 1.0  # ArduPilot's default: the FSM sizes its landing to it
     out = h.step(commands=[cmd("takeoff", "t1", altitude_m=10.0)])
     (r,) = out.results
     assert not r.accepted and r.result == ap.MAV_RESULT_DENIED and "GUID_TIMEOUT 10 s > 1 s" in r.reason

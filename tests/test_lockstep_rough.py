@@ -3,7 +3,10 @@
 Seeds 1-8 were the tuning seeds of these rules (``fly_landing(seed=k)``); the envelope's evaluation sweep uses base
 seed 777 (README). "old" = the default profile with the new rules off (the oscillator forecast, no quiescent window,
 no window go-around, no wind check): what main's default flew before the first round; "prev" (PREV) the default
-before the second round (the hold over a rough deck, the slower push)."""
+before the second round (the hold over a rough deck, the slower push); "third" (THIRD) the default before the
+vehicle was set to follow the deck (WPNAV_ACCEL_Z 1 m/s^2, ArduPilot's default: the hold over the mean deck at sea
+state 6, a quiescent window of 1 m/s^2); all three fly ArduPilot's default vertical acceleration. Tuning seeds of the
+fourth round: envelope base seeds 31337 and 27182 (the seeds below are landings of those sweeps)."""
 
 from __future__ import annotations
 
@@ -15,6 +18,9 @@ from deckland.services.fsm.core import WIND_LIMIT_REASON
 from deckland.envelope import load_profile
 from deckland.lockstep import fly_landing
 
+#: ArduPilot's default WPNAV_ACCEL_Z (1 m/s^2) and the quiescent window's 1 m/s^2: the vehicle of rounds one to three
+ACCEL_1 = {"sim": {"accel_z_mps2": 1.0}, "fsm": {"quiescent_max_heave_accel_mps2": 1.0}}
+THIRD = ACCEL_1
 OLD = {"estimator": {"forecast_model": "oscillator", "filter_time_constant_s": 2.63},
        "fsm": {"quiescent_window": False, "touchdown_window_go_around": False, "wind_limit_check": False,
                "mean_hold": False, "touchdown_descent_mps": 0.6, "touchdown_descent_calm_mps": 0.3,
@@ -29,8 +35,9 @@ PREV = {"estimator": {"filter_time_constant_s": 2.63},
 def _profile(old: bool | dict) -> dict:
     prof = copy.deepcopy(load_profile("default"))
     over = OLD if old is True else (old or {})
-    for sec, kv in over.items():
-        prof.setdefault(sec, {}).update(kv)
+    for layer in ((ACCEL_1, over) if over else ()):
+        for sec, kv in layer.items():
+            prof.setdefault(sec, {}).update(kv)
     return prof
 
 
@@ -49,9 +56,10 @@ def test_sea_state_6_new_policy_never_lands_hard_where_the_old_did(seed):
 
 def test_sea_state_6_the_hold_over_the_mean_deck_lands_where_tracking_the_deck_was_hit():
     """Seed 2: the previous default, holding 2 m over the raw deck, is hit by the rising deck during the FINAL hold
-    (2.2 m/s); holding 3.5 sigma + 0.5 m over the filtered deck, the new one lands softly."""
+    (2.2 m/s); holding 3.5 sigma + 0.5 m over the filtered deck, the third round's (still the rule for a vehicle
+    limited to 1 m/s^2) lands softly."""
     prev = fly_landing(_profile(PREV), wind_mps=0.0, sea_state=6, seed=2, deck_radius_m=1.0)
-    new = fly_landing(_profile(False), wind_mps=0.0, sea_state=6, seed=2, deck_radius_m=1.0)
+    new = fly_landing(_profile(THIRD), wind_mps=0.0, sea_state=6, seed=2, deck_radius_m=1.0)
     assert prev.outcome == "hard_landing" and prev.touchdown_rel_vz_mps > 1.5, prev
     assert new.outcome == "landed" and new.touchdown_rel_vz_mps < 0.7, new
 
@@ -88,3 +96,24 @@ def test_sea_state_5_new_policy_lands_the_tuning_seeds():
     for seed in (3, 7):  # the two with the highest old closing speed
         new = fly_landing(_profile(False), wind_mps=0.0, sea_state=5, seed=seed, deck_radius_m=1.0)
         assert new.outcome == "landed", new
+
+
+@pytest.mark.parametrize(("sea", "wind", "seed", "steered"), [
+    (4, 0.0, 339831271, True),  # the one failure in 300 of the third round's steered sea-state-4 cell (seed 60221)
+    (5, 0.0, 1381247639, False),
+    (5, 8.0, 1403068702, False),
+    (6, 8.0, 1403173431, False),
+])
+def test_a_vehicle_that_follows_the_deck_lands_where_the_third_round_landed_hard(sea, wind, seed, steered):
+    """WPNAV_ACCEL_Z 2.5 m/s^2 (deckland's vehicles): the FSM holds over the raw deck (the vehicle follows it) and
+    its quiescent window admits the 2 m/s^2 the vehicle can follow; the third round, on ArduPilot's 1 m/s^2, hit the
+    rising deck at 1.0-1.5 m/s on these landings."""
+    from deckland.envelope import steered_profile
+
+    def fly(prof: dict):
+        prof = steered_profile(prof, 180.0) if steered else prof
+        return fly_landing(prof, wind_mps=wind, sea_state=sea, seed=seed, deck_radius_m=1.0)
+
+    third, new = fly(_profile(THIRD)), fly(_profile(False))
+    assert third.outcome == "hard_landing" and third.touchdown_rel_vz_mps > 1.0, third
+    assert new.outcome == "landed" and new.touchdown_rel_vz_mps < (0.7 if sea == 6 else 0.5), new

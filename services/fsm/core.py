@@ -88,6 +88,7 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any
 
+import msgspec
 from deckland.shared.deck import within_deck
 from deckland.shared.messages import (
     AutopilotAction,
@@ -268,6 +269,9 @@ class LandingFsm:
         self.p = params or FsmParams()
         self.id_prefix = id_prefix
         self.policy: ThesisPermission | PredictivePermission = make_policy(self.p)
+        #: the vehicle's vertical acceleration limit the landing is sized to (the autopilot's WPNAV_ACCEL_Z when read)
+        self.vehicle_accel_mps2 = self.p.vehicle_max_accel_mps2
+        self._ap_accel_mps2: float | None = None  # WPNAV_ACCEL_Z as the gateway read it
         self.state = State.IDLE
         self.reason = "start"
         self.land_requested = False
@@ -324,8 +328,20 @@ class LandingFsm:
         self._apply_geometry()
         if params.permission_policy != old:
             self.policy = make_policy(params)
-        else:
-            self.policy.set_params(params)
+        self._size_to_vehicle(None, force=True)
+
+    def _size_to_vehicle(self, ap: AutopilotParams | None, *, force: bool = False) -> None:
+        """The policy's vehicle model takes the autopilot's WPNAV_ACCEL_Z once read (vehicle_accel_from_autopilot)."""
+        if ap is not None and ap.wpnav_accel_z_mps2 is not None and ap.wpnav_accel_z_mps2 > 0.0:
+            self._ap_accel_mps2 = ap.wpnav_accel_z_mps2
+        p = self.p
+        accel = (self._ap_accel_mps2 if p.vehicle_accel_from_autopilot and self._ap_accel_mps2 is not None
+                 else p.vehicle_max_accel_mps2)
+        if accel == self.vehicle_accel_mps2 and not force:
+            return
+        self.vehicle_accel_mps2 = accel
+        self.policy.set_params(msgspec.structs.replace(p, vehicle_max_accel_mps2=accel)
+                               if accel != p.vehicle_max_accel_mps2 else p)
 
     def _apply_geometry(self) -> None:
         """The cylinders follow the deck: each radius is its parameter clamped to ``deck_radius_m`` (never wider than
@@ -632,6 +648,7 @@ class LandingFsm:
                 self._seen.pop(next(iter(self._seen)))
             self._handle_command(cmd, now)
         self._station_keeping(inputs, now, dt)
+        self._size_to_vehicle(inputs.autopilot_params)
         deck_fresh = inputs.deck if self.health.deck_ok else None
         self._deck_seen = deck_fresh
         if isinstance(self.policy, PredictivePermission):
@@ -856,7 +873,8 @@ class LandingFsm:
         [:meth:`final_hold_height_m`, ``mean_hold_max_m``]. None: hold over the raw deck as before."""
         p = self.p
         sigma = deck_heave_sigma_m(deck)
-        if not p.mean_hold or p.permission_policy != "predictive" or sigma is None or sigma < p.mean_hold_sigma_m:
+        if (not p.mean_hold or p.permission_policy != "predictive" or sigma is None or sigma < p.mean_hold_sigma_m
+                or self.vehicle_accel_mps2 >= p.mean_hold_below_accel_mps2):
             return None
         clear = p.mean_hold_clearance_sigmas * sigma + p.mean_hold_margin_m
         return min(max(self.final_hold_height_m(deck), clear), max(p.mean_hold_max_m, self.final_hold_height_m(deck)))

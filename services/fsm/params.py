@@ -178,7 +178,12 @@ class FsmParams(Params, kw_only=True):
     vehicle_delay_s: Annotated[float, Float("s", 0.0, 3.0,
                                             "predictive: transport delay of a velocity command")] = 0.36
     vehicle_max_accel_mps2: Annotated[float, Float("m/s^2", 0.1, 20.0,
-                                                   "predictive: vertical acceleration limit of the vehicle")] = 1.0
+                                                   "predictive: vertical acceleration limit of the vehicle (until "
+                                                   "the autopilot's WPNAV_ACCEL_Z is read, with "
+                                                   "vehicle_accel_from_autopilot)")] = 1.0
+    vehicle_accel_from_autopilot: Annotated[bool, Bool("predictive: take the vehicle's vertical acceleration limit "
+                                                       "from the autopilot's WPNAV_ACCEL_Z (GUIDED's limit) once the "
+                                                       "gateway has read it (AutopilotParams.wpnav_accel_z_mps2)")] = True
     push_heave_lead_s: Annotated[float, Float("s", 0.0, 3.0, "predictive: how far ahead the controller takes the deck's heave rate "
                                               "during the push (its heave_lead_s)")] = 0.6
     max_contact_in_s: Annotated[float, Float("s", 0.5, 30.0, "predictive: contact must be predicted within this time (the forecast "
@@ -194,8 +199,11 @@ class FsmParams(Params, kw_only=True):
     quiescent_max_heave_rate_mps: Annotated[float, Float("m/s", 0.05, 5.0, "predictive, quiescent_window: largest |deck heave "
                                                          "rate| during the push (STANAG 4154 V/STOL limit: 1.0 m/s)")] = 1.0
     quiescent_max_heave_accel_mps2: Annotated[float, Float("m/s^2", 0.05, 10.0, "predictive, quiescent_window: largest "
-                                                           "|deck heave acceleration| during the push (what the vehicle "
-                                                           "can follow: its vertical acceleration limit)")] = 1.0
+                                                           "|deck heave acceleration| during the push, and never more "
+                                                           "than the vehicle's vertical acceleration limit (what it "
+                                                           "can follow; 2.0 since WPNAV_ACCEL_Z 2.5 m/s^2 on "
+                                                           "deckland's vehicles: with 1.0 the push waited for "
+                                                           "windows the vehicle did not need at sea states 5-6)")] = 2.0
     quiescent_sigma_gain: Annotated[float, Float("1", 0.0, 5.0, "predictive, quiescent_window: the forecast's sigma at each "
                                                  "time, times the deck's heave angular frequency and this gain, is added "
                                                  "to the predicted |heave rate| and to the predicted closing speed")] = 1.0
@@ -241,7 +249,13 @@ class FsmParams(Params, kw_only=True):
                                     "height above the wave-filtered deck (use_filtered_deck) instead of tracking the "
                                     "heaving deck, high enough that the heave does not reach it; the push starts from "
                                     "there. Tracking a deck that heaves at up to 3 m/s with a 1 m/s^2 vertical limit is "
-                                    "where the hard landings of sea states 5-6 happened")] = True
+                                    "where the hard landings of sea states 5-6 happened; only on a vehicle whose "
+                                    "vertical acceleration limit is below mean_hold_below_accel_mps2")] = True
+    mean_hold_below_accel_mps2: Annotated[float, Float("m/s^2", 0.0, 20.0, "mean_hold only for a vehicle with a "
+                                                       "vertical acceleration limit below this (ArduPilot's default "
+                                                       "WPNAV_ACCEL_Z 1 m/s^2); one that can follow the heave "
+                                                       "(deckland's vehicles: 2.5) tracks the raw deck, which "
+                                                       "landed more at sea states 5-6 in the lockstep sweeps")] = 2.0
     mean_hold_sigma_m: Annotated[float, Float("m", 0.0, 10.0, "mean_hold: deck heave sigma from which FINAL holds over the "
                                               "filtered deck (sea state 6: 1.0-1.3 m, 5: 0.5-0.7)")] = 0.7
     mean_hold_clearance_sigmas: Annotated[float, Float("1", 0.0, 10.0, "mean_hold: the hold is this many heave sigmas "

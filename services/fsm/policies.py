@@ -113,7 +113,8 @@ def quiescent_window(params: FsmParams, deck: DeckState, t0_s: float, t1_s: floa
             max_acc = max(max_acc, abs(vd - prev) / dt + band * w)
         prev = vd
     lim_rate = (params.quiescent_max_heave_rate_mps if max_rate_mps is None else max_rate_mps) * tolerance
-    lim_acc = params.quiescent_max_heave_accel_mps2 * tolerance
+    # the deck's acceleration the vehicle cannot follow is not quiet, whatever the limit says
+    lim_acc = min(params.quiescent_max_heave_accel_mps2, params.vehicle_max_accel_mps2) * tolerance
     if max_rate > lim_rate:
         return False, f"no quiescent window: heave rate up to {max_rate:.2f} m/s > {lim_rate:.2f}"
     if max_acc > lim_acc:

@@ -23,6 +23,10 @@ Why each rule (ArduCopter 4.6/4.7 behaviour, ``ArduCopter/events.cpp``, ``mode_g
   deck heaving up it is a hard landing.
 - WPNAV_SPEED_DN: ArduCopter limits GUIDED descent velocities to it; below the descent the landing needs, the
   vehicle cannot follow the deck down.
+- WPNAV_ACCEL_Z (read, not judged): GUIDED's vertical acceleration limit (``mode_guided.cpp`` sets the position
+  controller's from it). The FSM sizes its rough-sea landing to it (services/fsm: hold over the raw or the mean deck,
+  the quiescent window's acceleration limit); ArduPilot's default 100 cm/s^2 cannot follow a deck heaving at sea
+  state 5, deckland's vehicles are set to 250.
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ from dataclasses import dataclass, field
 REQUIRED = ("GUID_TIMEOUT", "ANGLE_MAX", "FS_GCS_ENABLE", "FS_EKF_ACTION", "FS_EKF_THRESH", "LAND_SPEED",
             "WPNAV_SPEED_DN")
 #: read when the autopilot has them; given up after ``optional_tries`` requests (older firmware lacks some)
-OPTIONAL = ("FS_GCS_TIMEOUT", "SYSID_MYGCS", "FRAME_CLASS", "WPNAV_SPEED_UP")
+OPTIONAL = ("FS_GCS_TIMEOUT", "SYSID_MYGCS", "FRAME_CLASS", "WPNAV_SPEED_UP", "WPNAV_ACCEL_Z")
 
 FS_GCS_ACCEPTABLE = {0: "disabled", 5: "LAND", 7: "BRAKE or LAND"}
 FS_GCS_NAMES = {1: "RTL", 2: "RTL (or continue mission)", 3: "SmartRTL or RTL", 4: "SmartRTL or LAND",

@@ -672,6 +672,7 @@ class GatewayCore:
             problems=problems, missing=self.ap_params.missing, values=dict(v),
             guid_timeout_s=si("GUID_TIMEOUT"), angle_max_deg=si("ANGLE_MAX", 0.01),
             land_speed_mps=si("LAND_SPEED", 0.01), wpnav_speed_dn_mps=si("WPNAV_SPEED_DN", 0.01),
+            wpnav_accel_z_mps2=si("WPNAV_ACCEL_Z", 0.01),
             fs_gcs_enable=integer("FS_GCS_ENABLE"), fs_gcs_timeout_s=si("FS_GCS_TIMEOUT"),
             fs_ekf_action=integer("FS_EKF_ACTION"), fs_ekf_thresh=si("FS_EKF_THRESH"))
 
