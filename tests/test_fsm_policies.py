@@ -256,7 +256,9 @@ def test_response_model_permits_only_pushes_a_lagging_vehicle_flies_softly():
             return -amp * math.sin(w * (t - T0))
 
         # the response model alone (these heaves exceed the quiescent limits: quiescent_window tested below)
-        new = FsmParams(forecast_error_growth_1ps=0.0, vehicle_response_model=True, quiescent_window=False)
+        # the 1 m/s^2 vehicle with the 0.6 s heave lead tuned for it (deckland's 2.5 m/s^2 ones fly 0.3 s)
+        new = FsmParams(forecast_error_growth_1ps=0.0, vehicle_response_model=True, quiescent_window=False,
+                        push_heave_lead_s=0.6)
         old = FsmParams(vehicle_response_model=False, quiescent_window=False)
         n_old = n_new = 0
         for k in range(int(2 * period / 0.1)):  # two periods

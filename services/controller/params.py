@@ -67,7 +67,10 @@ class ControllerParams(Params, kw_only=True):
     deck_velocity_feedforward: Annotated[bool, Bool("Feed the deck's horizontal velocity forward")] = True
     deck_vd_feedforward: Annotated[bool, Bool("Feed the deck's heave rate forward when tracking the raw (unfiltered) deck")] = True
     heave_lead_s: Annotated[float, Float("s", 0.0, 3.0, "Feed forward the deck's heave rate this far ahead (from DeckState's "
-                                         "forecast) to make up for the autopilot's velocity-loop lag; 0: the current rate")] = 0.6
+                                         "forecast) to make up for the autopilot's velocity-loop lag; 0: the current rate. 0.3 "
+                                         "for a vehicle at WPNAV_ACCEL_Z 2.5 m/s^2 (deckland's): it follows sooner "
+                                         "than at ArduPilot's 1 m/s^2, for which 0.6 was tuned; at 0.6 (and 0.9, 0.15, "
+                                         "0) its touchdowns closed faster at sea states 4-5 in the lockstep sweeps")] = 0.3
     # output limits (thesis Table 6.7)
     max_ascent_mps: Annotated[float, Float("m/s", 0.1, 10.0, "Largest climb rate commanded")] = 4.0
     max_descent_mps: Annotated[float, Float("m/s", 0.1, 10.0, "Largest descent rate commanded")] = 2.5

@@ -185,7 +185,7 @@ class FsmParams(Params, kw_only=True):
                                                        "from the autopilot's WPNAV_ACCEL_Z (GUIDED's limit) once the "
                                                        "gateway has read it (AutopilotParams.wpnav_accel_z_mps2)")] = True
     push_heave_lead_s: Annotated[float, Float("s", 0.0, 3.0, "predictive: how far ahead the controller takes the deck's heave rate "
-                                              "during the push (its heave_lead_s)")] = 0.6
+                                              "during the push (its heave_lead_s, the same 0.3)")] = 0.3
     max_contact_in_s: Annotated[float, Float("s", 0.5, 30.0, "predictive: contact must be predicted within this time (the forecast "
                                              "is not trusted further; a calm deck is taken as still after its end)")] = 10.0
     forecast_error_growth_1ps: Annotated[float, Float("1/s", 0.0, 5.0, "predictive: the predicted closing speed gets a margin of this "
