@@ -1181,3 +1181,47 @@ def test_wpnav_accel_z_is_not_taken_when_switched_off_and_survives_a_parameter_c
     r.fsm.set_params(msgspec.structs.replace(r.fsm.p, hover_height_m=14.0))  # another live change keeps it too
     assert r.fsm.vehicle_accel_mps2 == 2.5 and r.fsm.policy.p.vehicle_max_accel_mps2 == 2.5
     assert r.fsm.policy.p.hover_height_m == 14.0
+
+
+def _leaning_from(r: Run, lean_deg: float, when) -> None:
+    """The vehicle's odometry leans ``lean_deg`` (roll) while ``when(run)`` holds."""
+    import msgspec
+
+    r.w.odometry = True
+    base = r.w.inputs
+
+    def inputs(commands=None):
+        inp = base(commands)
+        if when(r):
+            inp.odometry = msgspec.structs.replace(inp.odometry, roll_rad=math.radians(lean_deg))
+        return inp
+
+    r.w.inputs = inputs
+
+
+@pytest.mark.parametrize("lean_deg, gone_around", [(28.0, True), (20.0, False)])
+def test_touchdown_goes_around_when_the_vehicle_leans_too_far(lean_deg, gone_around):
+    """A lean beyond touchdown_max_lean_deg (26) in TOUCHDOWN above the commit height goes back to the FINAL hold
+    with the reason (a retry); 20 deg lands."""
+    r = Run(FsmParams())
+    _leaning_from(r, lean_deg, lambda r: r.fsm.state == State.TOUCHDOWN)
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.TOUCHDOWN), 120, "TOUCHDOWN")
+    r.run(1.0)
+    if gone_around:
+        assert r.state() == State.FINAL and r.fsm.retries == 1
+        assert "leaning 28 deg > 26 deg" in r.fsm.transitions[-1].reason
+    else:
+        r.until(in_state(State.LANDED), 60, "LANDED")
+
+
+def test_the_lean_rule_is_off_at_zero_and_for_the_thesis_policy():
+    for params in (FsmParams(touchdown_max_lean_deg=0.0), FsmParams(permission_policy="thesis")):
+        r = Run(params)
+        _leaning_from(r, 40.0, lambda r: r.fsm.state == State.TOUCHDOWN)
+        r.to_hover()
+        r.send("land")
+        r.until(in_state(State.TOUCHDOWN), 200, "TOUCHDOWN")
+        r.until(lambda r: r.state() != State.TOUCHDOWN, 60, "leaving TOUCHDOWN")
+        assert r.state() == State.LANDED, r.path()

@@ -118,3 +118,20 @@ def test_a_vehicle_that_follows_the_deck_lands_where_the_third_round_landed_hard
     third, new = fly(_profile(THIRD)), fly(_profile(False))
     assert third.outcome == "hard_landing" and third.touchdown_rel_vz_mps > 1.0, third
     assert new.outcome == "landed" and new.touchdown_rel_vz_mps < 0.7, new
+
+
+def test_a_lean_that_could_tip_the_vehicle_over_goes_around_instead():
+    """12 m/s from astern (9 m/s over the deck), sea state 4, ship steered downwind: leaning 28 deg at the push's
+    start, the vehicle touched the pitching deck at 35 deg relative tilt (crashed, one of two in 2400 landings of the
+    evaluation sweep 80001); with touchdown_max_lean_deg 26 it goes around and lands."""
+    from deckland.envelope import steered_profile
+
+    def fly(fsm: dict):
+        prof = _profile(False)
+        prof.setdefault("fsm", {}).update(fsm)
+        return fly_landing(steered_profile(prof, 180.0), wind_mps=12.0, sea_state=4, seed=208194551,
+                           deck_radius_m=1.0)
+
+    off, new = fly({"touchdown_max_lean_deg": 0.0}), fly({})
+    assert off.outcome == "crashed" and "tilt" in off.detail, off
+    assert new.outcome == "landed" and new.retries >= 1, new

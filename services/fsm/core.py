@@ -49,6 +49,10 @@ Rough seas (predictive policy, ``mean_hold``): over a deck heaving with a sigma 
 FINAL holds ``mean_hold_clearance_sigmas`` sigmas + ``mean_hold_margin_m`` above the wave-filtered deck instead of
 tracking the heave it cannot follow; the push from there descends at ``mean_push_rate_mps`` in the earth frame and
 follows the deck only over its last ``mean_push_sync_height_m`` (``PredictivePermission.mean_push`` times it).
+Only for a vehicle that cannot follow the heave: the landing is sized to the autopilot's WPNAV_ACCEL_Z as the gateway
+read it (``vehicle_accel_from_autopilot``; ``vehicle_max_accel_mps2`` until then). Below ``mean_hold_below_accel_mps2``
+(ArduPilot's default 1 m/s^2) the mean hold; deckland's vehicles (2.5) track the raw deck, and the quiescent window
+never asks for more deck acceleration than the vehicle has.
 
 Fixes of the thesis's defects (each tested in tests/test_fsm_core.py):
 
@@ -685,10 +689,11 @@ class LandingFsm:
         the predictive policy (as every rough-sea rule: the thesis-2019 profile keeps the 2019 behaviour)."""
         p, g = self.p, self.geo
         o = inp.odometry
-        if (not p.wind_limit_check or p.permission_policy != "predictive" or o is None
-                or now - inp.odometry_recv_s > p.vehicle_timeout_s):
-            return  # a rule of deckland's predictive landing: the thesis's 2019 system has none
+        if o is None or now - inp.odometry_recv_s > p.vehicle_timeout_s:
+            return
         self.lean_rad = math.acos(max(-1.0, min(1.0, math.cos(o.roll_rad) * math.cos(o.pitch_rad))))
+        if not p.wind_limit_check or p.permission_policy != "predictive":
+            return  # a rule of deckland's predictive landing: the thesis's 2019 system has none
         ap = inp.autopilot_params
         limit_deg = ap.angle_max_deg if ap is not None and ap.angle_max_deg else p.lean_limit_default_deg
         e = g.horizontal_error_m
@@ -988,7 +993,7 @@ class LandingFsm:
             self._go(State.FAILSAFE, f"data lost before contact: {hl.why()}", now)
         elif not p.touchdown_go_around:
             pass  # the thesis's State 4: no way back (data loss above still goes around)
-        elif self._window_closed(h, rate, dt, now):
+        elif self._window_closed(h, rate, dt, now) or self._leaning_too_far(h, dt, now):
             pass  # gone around
         elif out_s > p.small_cylinder_exit_s or (out_s > 0 and p.small_cylinder_exit_s == 0):
             self._fail(f"near the deck's edge before contact (error {g.horizontal_error_m or math.nan:.2f} m > "
@@ -1011,6 +1016,21 @@ class LandingFsm:
         if self._timer("window_closed", not ok, dt) >= 0.2:
             back = State.FINAL if p.touchdown_window_back_to == "FINAL" else State.ABORT
             self._fail(f"window closed at {h:.1f} m: {why}", now, back_to=back)
+            return True
+        return False
+
+    def _leaning_too_far(self, h: float | None, dt: float, now: float) -> bool:
+        """TOUCHDOWN above ``touchdown_commit_height_m`` (predictive policy): the vehicle leans more than
+        ``touchdown_max_lean_deg`` for 0.3 s -> back to the FINAL hold (a retry). In strong wind over the deck the
+        lean plus the deck's pitch at contact tipped the vehicle over (35 deg relative tilt)."""
+        p = self.p
+        if (not p.touchdown_max_lean_deg or not isinstance(self.policy, PredictivePermission) or h is None
+                or h <= p.touchdown_commit_height_m):
+            return False
+        lean_deg = math.degrees(self.lean_rad)
+        if self._timer("leaning", lean_deg > p.touchdown_max_lean_deg, dt) >= 0.3:
+            self._fail(f"leaning {lean_deg:.0f} deg > {p.touchdown_max_lean_deg:g} deg at {h:.1f} m before contact "
+                       "(wind over the deck): a touchdown could tip over", now, back_to=State.FINAL)
             return True
         return False
 

@@ -222,6 +222,12 @@ class FsmParams(Params, kw_only=True):
                                                                           "either way")] = "FINAL"
     touchdown_commit_height_m: Annotated[float, Float("m", 0.0, 5.0, "predictive: below this height above the deck the "
                                                       "push is committed (no window go-around)")] = 0.6
+    touchdown_max_lean_deg: Annotated[float, Float("deg", 0.0, 90.0, "predictive: in TOUCHDOWN above "
+                                                   "touchdown_commit_height_m a lean beyond this for 0.3 s goes back "
+                                                   "to the FINAL hold (a retry): the lean plus the deck's pitch tipped "
+                                                   "the vehicle over at 35 deg relative tilt in 9 m/s over the deck "
+                                                   "(2 of 2400 steered landings); at 26 both landed after go-arounds, "
+                                                   "at 24 more attempts gave up; 0: off")] = 26.0
     attempt_timeout_s: Annotated[float, Float("s", 0.0, 3600.0, "predictive: a landing attempt not on the deck this long "
                                               "after its land command gives up with the reason (HOVER, land flag "
                                               "cleared, as after max_retries) instead of waiting on until the "
