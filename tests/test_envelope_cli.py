@@ -103,7 +103,9 @@ def test_lockstep_agrees_with_the_zenoh_sil(tmp_path, seed, wind, wind_dir, sea)
             # sea state 4): real-time jitter of a few tens of ms moves it by more than a calm deck's tolerance;
             # both must still be a landing's (the outcome above) and under the hard-landing limit
             assert max(lock.touchdown_rel_vz_mps, sil["touchdown_rel_vz_mps"]) < 1.0, (lock, sil)
-        assert abs(lock.time_to_land_s - sil["time_to_land_s"]) < 5.0, (lock, sil)
+        # the FINAL hold waits for a quiescent window of the heave: on a rough deck the jitter can give one of the
+        # two the window the other lets pass (seed 3: lockstep 32.5 s, SIL 24.9 s), so up to a heave period apart
+        assert abs(lock.time_to_land_s - sil["time_to_land_s"]) < (5.0 if sea < 4 else 10.0), (lock, sil)
 
 
 @pytest.mark.process
@@ -114,8 +116,10 @@ def test_ctrl_c_keeps_the_finished_cells(tmp_path):
     import time
 
     out = tmp_path / "env"
-    # nine cells: a compiled calm landing takes ~0.4 s, and tqdm redraws at most every 0.1 s (it may skip a count)
-    proc = subprocess.Popen([sys.executable, "-m", "deckland", "envelope", "--winds", "0,1,2,3,4,5,6,7,8", "--sea-states", "0",
+    # eighteen cells: a compiled calm landing takes ~0.4 s, and tqdm redraws at most every 0.5 s (it may skip a
+    # count); with nine, an idle machine had flown them all before the SIGINT arrived (exit 0)
+    winds = ",".join(str(w) for w in range(18))
+    proc = subprocess.Popen([sys.executable, "-m", "deckland", "envelope", "--winds", winds, "--sea-states", "0",
                              "--seeds", "1", "--workers", "1", "--out", str(out)], cwd=REPO,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
     seen = bytearray()
@@ -129,7 +133,7 @@ def test_ctrl_c_keeps_the_finished_cells(tmp_path):
     reader.start()
     try:
         deadline = time.monotonic() + 120
-        started = re.compile(rb"\b[1-6]/9\b")
+        started = re.compile(rb"\b[1-6]/18\b")
         while not started.search(seen) and time.monotonic() < deadline and proc.poll() is None:
             time.sleep(0.02)
         assert started.search(seen), seen.decode(errors="replace")[-2000:]
@@ -143,7 +147,7 @@ def test_ctrl_c_keeps_the_finished_cells(tmp_path):
     assert proc.returncode == 130, seen.decode(errors="replace")[-2000:]
     doc = json.loads((out / "envelope.json").read_text())
     assert doc["interrupted"] is True
-    assert 1 <= len(doc["cells"]) < 9
+    assert 1 <= len(doc["cells"]) < 18
     assert all(c["n"] == 1 for c in doc["cells"])
 
 
