@@ -121,7 +121,10 @@ def test_ctrl_c_keeps_the_finished_cells(tmp_path):
     winds = ",".join(str(w) for w in range(18))
     proc = subprocess.Popen([sys.executable, "-m", "deckland", "envelope", "--winds", winds, "--sea-states", "0",
                              "--seeds", "1", "--workers", "1", "--out", str(out)], cwd=REPO,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+                            # Ctrl-C as at a terminal: a test run started in the background by a shell without job
+                            # control inherits SIGINT ignored, and Python then keeps it ignored
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     seen = bytearray()
 
     def read() -> None:
