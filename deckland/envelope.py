@@ -204,6 +204,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the ship steered for the recovery: every landing's true wind blows from DEG clockwise off "
                    "the bow (180: downwind, the least wind over the deck) on the straight route; default: the "
                    "wind direction drawn from each landing's seed on the profile's route")
+    w.add_argument("--ship-speed", type=float, default=None, metavar="MPS",
+                   help="the ship's speed for the recovery, m/s (0-15; default: each profile's [lockstep] "
+                   "ship_speed_mps, 3 m/s): run downwind faster for less wind over the deck")
     c = p.add_argument_group("running")
     c.add_argument("--cluster", default=None, metavar="ADDRESS",
                    help="run the landings on a Dask distributed scheduler (e.g. tcp://10.0.0.5:8786)")
@@ -276,6 +279,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.wind_off_bow is not None and (shol or not 0.0 <= args.wind_off_bow < 360.0):
         parser.error("--wind-off-bow takes a bearing in [0, 360) deg from the bow, and not with --shol "
                      "(--shol flies every --directions)")
+    if args.ship_speed is not None and not 0.0 <= args.ship_speed <= 15.0:
+        parser.error(f"--ship-speed must be 0-15 m/s (got {args.ship_speed:g})")
     max_seeds_cli = _pick(args.max_seeds, grid, "max_seeds", None)
     if max_seeds_cli is not None and not args.sequential:
         parser.error("--max-seeds needs --sequential")
@@ -301,6 +306,8 @@ def main(argv: list[str] | None = None) -> int:
         profiles = [shol_profile(p, args.waves_from_bow) for p in profiles]
     elif args.wind_off_bow is not None:
         profiles = [steered_profile(p, args.wind_off_bow) for p in profiles]
+    if args.ship_speed is not None:
+        profiles = [with_ship_speed(p, args.ship_speed) for p in profiles]
     plans = _plans(profiles, winds, seas, directions if shol else None, base_seed=args.seed,
                    deck_radius=deck_radius, timeout_s=timeout_s)
     settings = {"profiles": profiles, "deck_radius_m": deck_radius, "timeout_s": timeout_s, "base_seed": args.seed,
@@ -348,7 +355,8 @@ def main(argv: list[str] | None = None) -> int:
             "new_landings": res.new_landings, "resumed_landings": len(store.results) - res.new_landings,
             "cluster": args.cluster, "profiles": [p["name"] for p in profiles], "winds": winds, "sea_states": seas,
             "seeds": n_seeds, "sequential": args.sequential, "max_seeds": max_seeds if args.sequential else None,
-            "base_seed": args.seed, "interrupted": res.interrupted, "wind_off_bow_deg": args.wind_off_bow}
+            "base_seed": args.seed, "interrupted": res.interrupted, "wind_off_bow_deg": args.wind_off_bow,
+            "ship_speed_mps": args.ship_speed}
     if shol:
         meta["directions"] = directions
         shol_info = _shol_summary(profiles, cells, seas, base_seed=args.seed)
@@ -436,6 +444,14 @@ def steered_profile(profile: dict[str, Any], wind_off_bow_deg: float) -> dict[st
     the straight route and ``[lockstep] wind_off_bow_deg``; the waves keep their bearing off the bow."""
     p = shol_profile(profile)
     p["lockstep"]["wind_off_bow_deg"] = float(wind_off_bow_deg) % 360.0
+    return p
+
+
+def with_ship_speed(profile: dict[str, Any], ship_speed_mps: float) -> dict[str, Any]:
+    """The profile with the ship at ``ship_speed_mps`` (``[lockstep] ship_speed_mps``): the recovery's speed, which
+    with the course sets the wind over the deck (and the waves' encounter frequency)."""
+    p = dict(profile)
+    p["lockstep"] = {**p.get("lockstep", {}), "ship_speed_mps": float(ship_speed_mps)}
     return p
 
 

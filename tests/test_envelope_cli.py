@@ -169,7 +169,8 @@ def test_wind_off_bow_steers_every_landing(tmp_path):
     """--wind-off-bow 180: every landing's true wind blows from astern of the ship's heading (0), straight route."""
     out = tmp_path / "steer"
     p = subprocess.run([sys.executable, "-m", "deckland", "envelope", "--winds", "6", "--sea-states", "0",
-                        "--seeds", "2", "--workers", "2", "--wind-off-bow", "180", "--no-progress", "--out", str(out)],
+                        "--seeds", "2", "--workers", "2", "--wind-off-bow", "180", "--ship-speed", "4.5",
+                        "--no-progress", "--out", str(out)],
                        capture_output=True, text=True, timeout=300, cwd=REPO)
     assert p.returncode == 0, p.stderr[-3000:]
     rows = [json.loads(x) for x in (out / "landings.jsonl").read_text().splitlines()]
@@ -177,17 +178,35 @@ def test_wind_off_bow_steers_every_landing(tmp_path):
     prof = header["header"]["settings"]["profiles"][0]
     assert len(landings) == 2 and all(r["wind_from_deg"] == 180.0 for r in landings)
     assert prof["lockstep"]["route"] == "straight" and prof["lockstep"]["wind_off_bow_deg"] == 180.0
-    assert json.loads((out / "envelope.json").read_text())["wind_off_bow_deg"] == 180.0
+    assert prof["lockstep"]["ship_speed_mps"] == 4.5
+    meta = json.loads((out / "envelope.json").read_text())
+    assert meta["wind_off_bow_deg"] == 180.0 and meta["ship_speed_mps"] == 4.5
 
 
 @pytest.mark.parametrize("extra", [["--wind-off-bow", "360"], ["--wind-off-bow", "-10"],
-                                   ["--shol", "--wind-off-bow", "90"]])
-def test_bad_wind_off_bow_is_refused(extra, capsys):
+                                   ["--shol", "--wind-off-bow", "90"], ["--ship-speed", "-1"],
+                                   ["--ship-speed", "16"]])
+def test_bad_recovery_course_is_refused(extra, capsys):
     from deckland.envelope import main
 
     with pytest.raises(SystemExit) as exc:
         main(["--winds", "0", "--sea-states", "0", "--seeds", "1", *extra])
-    assert exc.value.code == 2 and "--wind-off-bow" in capsys.readouterr().err
+    assert exc.value.code == 2 and extra[-2] in capsys.readouterr().err
+
+
+def test_ship_speed_sets_the_recovery_speed_the_ship_flies():
+    """--ship-speed: the profile's [lockstep] ship_speed_mps, which the simulated ship runs at; downwind at 5 m/s the
+    wind over the deck is 2 m/s less than at 3 m/s."""
+    from deckland.envelope import steered_profile, with_ship_speed
+    from deckland.lockstep import fly_landing
+
+    base = load_profile("default")
+    p = with_ship_speed(steered_profile(base, 180.0), 5.0)
+    assert p["lockstep"]["ship_speed_mps"] == 5.0 and p["lockstep"]["wind_off_bow_deg"] == 180.0
+    assert "ship_speed_mps" not in base.get("lockstep", {})
+    keep: list = []
+    fly_landing(p, wind_mps=0.0, sea_state=0, seed=3, timeout_s=1.0, keep=keep)
+    assert keep[0].world.ship.speed_mps == pytest.approx(5.0)
 
 
 def test_the_default_profile_flies_the_vehicle_as_deckland_configures_it():

@@ -241,9 +241,10 @@ def test_happy_path_idle_to_landed_on_a_heaving_deck():
     assert max(m.descent_rate_mps for m in by_state["DESCENT"]) == pytest.approx(r.p.descent_rate_mps)
     assert min(m.height_ref_m for m in by_state["DESCENT"]) >= r.p.small_cylinder_top_m - 1e-9
     assert not any(m.use_filtered_deck for m in by_state["FINAL"])
-    assert min(m.height_ref_m for m in by_state["FINAL"]) == pytest.approx(r.p.small_cylinder_bottom_m)
+    # a deck heaving 0.8 m (sigma 0.57 m >= rough_heave_sigma_m): FINAL holds at rough_hold_height_m, not 2 m
+    assert min(m.height_ref_m for m in by_state["FINAL"]) == pytest.approx(r.p.rough_hold_height_m)
     assert all(m.touchdown and m.descent_rate_mps == r.p.touchdown_descent_mps for m in by_state["TOUCHDOWN"])
-    assert by_state["TOUCHDOWN"][0].height_ref_m <= r.p.small_cylinder_bottom_m + r.p.hold_tolerance_m
+    assert by_state["TOUCHDOWN"][0].height_ref_m <= r.p.rough_hold_height_m + r.p.hold_tolerance_m
     # FINAL lasted at least the descent from 4 m to 2 m plus the hold
     assert len(by_state["FINAL"]) * DT >= (2.0 / r.p.final_descent_rate_mps) + r.p.final_hold_s - 0.5
     # a soft contact (the predictive policy avoided a rising deck)
@@ -1015,7 +1016,8 @@ def test_rough_hold_height_lowers_the_final_hold_over_a_rough_deck_only():
     assert f.final_hold_height_m(deck(1.0)) == pytest.approx(1.2)
     mid = 0.5 * (p.calm_heave_sigma_m + p.rough_heave_sigma_m)
     assert f.final_hold_height_m(deck(mid)) == pytest.approx(0.5 * (p.small_cylinder_bottom_m + 1.2))
-    assert LandingFsm(FsmParams()).final_hold_height_m(deck(1.0)) == pytest.approx(2.0)  # default: off
+    assert LandingFsm(FsmParams()).final_hold_height_m(deck(1.0)) == pytest.approx(1.2)  # the default
+    assert LandingFsm(FsmParams(rough_hold_height_m=0.0)).final_hold_height_m(deck(1.0)) == pytest.approx(2.0)  # off
     assert LandingFsm(FsmParams(rough_hold_height_m=1.2, permission_policy="thesis")).final_hold_height_m(
         deck(1.0)) == pytest.approx(2.0)
 

@@ -247,8 +247,10 @@ class FsmParams(Params, kw_only=True):
                                                       "the lean limit")] = 5.0
     rough_hold_height_m: Annotated[float, Float("m", 0.0, 20.0, "FINAL: hold height over a rough deck (heave sigma >= "
                                                 "rough_heave_sigma_m; interpolated from small_cylinder_bottom_m above "
-                                                "calm_heave_sigma_m): a shorter push the forecast can time; 0: always "
-                                                "small_cylinder_bottom_m")] = 0.0
+                                                "calm_heave_sigma_m): a shorter push the forecast can time (1.2: "
+                                                "3 s from the hold at 0.4 m/s, where the 5 s push from 2 m met "
+                                                "surges the forecast missed at sea states 5-6); 0: always "
+                                                "small_cylinder_bottom_m")] = 1.2
 
     # ---------------------------------------------------------------- rough seas: a hold decoupled from the heave
     mean_hold: Annotated[bool, Bool("predictive: FINAL over a rough deck (heave sigma >= mean_hold_sigma_m) holds a fixed "
