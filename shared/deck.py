@@ -29,6 +29,12 @@ DEFAULT_RADIUS_M = 1.5
 RADIUS_MIN_M = 0.3
 RADIUS_MAX_M = 20.0
 
+#: how far ahead the controller feeds the deck's forecast heave rate forward over the raw deck
+#: (``ControllerParams.heave_lead_s``), and so how far ahead the fsm's push model takes it
+#: (``FsmParams.push_heave_lead_s``, with its ``vehicle_response_model``): one value, the default of both (a profile
+#: that sets them apart with that model on is refused)
+HEAVE_LEAD_S = 0.3
+
 P = TypeVar("P", bound=Params)
 
 

@@ -1227,3 +1227,30 @@ def test_the_lean_rule_is_off_at_zero_and_for_the_thesis_policy():
         r.until(in_state(State.TOUCHDOWN), 200, "TOUCHDOWN")
         r.until(lambda r: r.state() != State.TOUCHDOWN, 60, "leaving TOUCHDOWN")
         assert r.state() == State.LANDED, r.path()
+
+
+def test_no_push_starts_while_the_vehicle_leans_beyond_push_start_max_lean_deg():
+    """push_start_max_lean_deg: FINAL holds while the vehicle leans 24 deg (> 22), with the permission given, and
+    starts the push once the gust has passed (the lean back at 0)."""
+    r = Run(FsmParams(push_start_max_lean_deg=22.0))
+    gust = {"on": True}
+    _leaning_from(r, 24.0, lambda r: gust["on"])
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.FINAL), 120, "FINAL")
+    r.until(lambda r: r.fsm.permission, 60, "permission")
+    r.run(5.0)
+    assert r.state() == State.FINAL and r.fsm.retries == 0
+    gust["on"] = False
+    r.until(in_state(State.TOUCHDOWN), 10, "TOUCHDOWN after the gust")
+    r.until(in_state(State.LANDED), 60, "LANDED")
+
+
+def test_the_final_timeout_says_it_waited_for_a_lull():
+    r = Run(FsmParams(push_start_max_lean_deg=22.0, final_timeout_s=8.0))
+    _leaning_from(r, 25.0, lambda r: True)
+    r.to_hover()
+    r.send("land")
+    r.until(lambda r: any(t.from_state == State.FINAL for t in r.fsm.transitions), 200, "leaving FINAL")
+    why = next(t.reason for t in r.fsm.transitions if t.from_state == State.FINAL)
+    assert "waiting for a lull: leaning 25 deg > 22 deg" in why, why

@@ -45,12 +45,30 @@ def test_shipped_profiles_validate():
     ({"sim": {"wind_mps": 3.0}}, ["[sim]", "wind_mps", "set by the sweep"]),
     ({"lockstep": {"physics_rate_hz": 5.0}}, ["[lockstep]", "physics_rate_hz"]),
     ({"fsm": {"small_cylinder_top_m": 20.0}}, ["[fsm]", "small_cylinder_top_m", "20.0"]),
+    ({"controller": {"heave_lead_s": 0.6}, "fsm": {"vehicle_response_model": True}},
+     ["[fsm] push_heave_lead_s (0.3 s)", "[controller] heave_lead_s (0.6 s)"]),
+    ({"fsm": {"push_heave_lead_s": 0.0, "vehicle_response_model": True}}, ["push_heave_lead_s (0 s) must equal"]),
 ])
 def test_bad_profiles_are_refused_with_a_message(profile, words):
     with pytest.raises(ProfileError) as exc:
         validate_profile({"name": "bad", **profile})
     for w in words:
         assert w in str(exc.value), str(exc.value)
+
+
+def test_the_heave_lead_is_one_value_in_the_controller_and_the_fsm():
+    """The fsm's push model flies the controller's heave lead: one default (shared.deck.HEAVE_LEAD_S); a profile may
+    change both together, or the controller's alone where the fsm does not model the vehicle's response (the
+    default's linear push model, the thesis policy)."""
+    from deckland.services.controller.params import ControllerParams
+    from deckland.services.fsm.params import FsmParams
+    from deckland.shared.deck import HEAVE_LEAD_S
+
+    assert ControllerParams().heave_lead_s == FsmParams().push_heave_lead_s == HEAVE_LEAD_S
+    validate_profile({"name": "both", "controller": {"heave_lead_s": 0.6}, "fsm": {"push_heave_lead_s": 0.6}})
+    validate_profile({"name": "thesis", "controller": {"heave_lead_s": 0.0},
+                      "fsm": {"permission_policy": "thesis", "vehicle_response_model": True}})
+    validate_profile({"name": "linear", "controller": {"heave_lead_s": 0.6}})
 
 
 def test_load_profile_refuses_an_unknown_name(tmp_path):
@@ -115,11 +133,12 @@ def test_touchdown_is_the_first_contact_after_the_land_command():
 
 
 def test_coarser_physics_step_gives_the_same_touchdown():
-    """The default 100 Hz physics against the sim service's 200 Hz on one windy, wavy landing. The lean rule is off:
-    on this landing (beam wind on the turning route) the vehicle leans at ANGLE_MAX as the push starts, right at
-    touchdown_max_lean_deg's 0.3 s threshold, which the physics step moves (200 Hz goes around, 100 Hz does not)."""
+    """The default 100 Hz physics against the sim service's 200 Hz on one windy, wavy landing. The lean rules are
+    off: on this landing (beam wind on the turning route) the vehicle leans at ANGLE_MAX as the push starts, right at
+    touchdown_max_lean_deg's 0.3 s threshold and push_start_max_lean_deg's, which the physics step moves (200 Hz
+    goes around, 100 Hz does not)."""
     prof = load_profile("default")
-    prof = {**prof, "fsm": {**prof.get("fsm", {}), "touchdown_max_lean_deg": 0.0}}
+    prof = {**prof, "fsm": {**prof.get("fsm", {}), "touchdown_max_lean_deg": 0.0, "push_start_max_lean_deg": 0.0}}
     fine = fly_landing({**prof, "lockstep": {**prof.get("lockstep", {}), "physics_rate_hz": 200.0}},
                        wind_mps=8.0, sea_state=4, seed=2)
     coarse = fly_landing({**prof, "lockstep": {**prof.get("lockstep", {}), "physics_rate_hz": 100.0}},

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
+from deckland.shared.deck import HEAVE_LEAD_S
 from deckland.shared.params import Bool, Choice, Float, Params
 
 
@@ -70,7 +71,8 @@ class ControllerParams(Params, kw_only=True):
                                          "forecast) to make up for the autopilot's velocity-loop lag; 0: the current rate. 0.3 "
                                          "for a vehicle at WPNAV_ACCEL_Z 2.5 m/s^2 (deckland's): it follows sooner "
                                          "than at ArduPilot's 1 m/s^2, for which 0.6 was tuned; at 0.6 (and 0.9, 0.15, "
-                                         "0) its touchdowns closed faster at sea states 4-5 in the lockstep sweeps")] = 0.3
+                                         "0) its touchdowns closed faster at sea states 4-5 in the lockstep sweeps; the fsm's "
+                                         "push_heave_lead_s must be the same")] = HEAVE_LEAD_S
     # output limits (thesis Table 6.7)
     max_ascent_mps: Annotated[float, Float("m/s", 0.1, 10.0, "Largest climb rate commanded")] = 4.0
     max_descent_mps: Annotated[float, Float("m/s", 0.1, 10.0, "Largest descent rate commanded")] = 2.5

@@ -926,11 +926,20 @@ class LandingFsm:
         if out_s > p.small_cylinder_exit_s or (out_s > 0 and p.small_cylinder_exit_s == 0):
             self._fail(f"left the small cylinder (error {g.horizontal_error_m or math.nan:.1f} m > "
                        f"{self.small_radius_m:g} m)", now, back_to=State.DESCENT)
-        elif self.permission and hold_s >= p.final_hold_s:
+        elif self.permission and hold_s >= p.final_hold_s and self._lean_allows_push():
             self._go(State.TOUCHDOWN, f"land permission ({self.policy.name}: {self.policy.detail}) "
                                       f"after holding {hold_s:.1f} s", now)
         elif elapsed > p.final_timeout_s:
-            self._fail(f"FINAL timeout ({p.final_timeout_s:g} s) without permission", now)
+            why = ("without permission" if not self.permission or self._lean_allows_push() else
+                   f"waiting for a lull: leaning {math.degrees(self.lean_rad):.0f} deg > "
+                   f"{p.push_start_max_lean_deg:g} deg (wind over the deck)")
+            self._fail(f"FINAL timeout ({p.final_timeout_s:g} s) {why}", now)
+
+    def _lean_allows_push(self) -> bool:
+        """``push_start_max_lean_deg`` (predictive policy): no push while the vehicle leans beyond it."""
+        p = self.p
+        return (not p.push_start_max_lean_deg or not isinstance(self.policy, PredictivePermission)
+                or math.degrees(self.lean_rad) <= p.push_start_max_lean_deg)
 
     # TOUCHDOWN [4]
     def _inactivate_touchdown(self, now: float) -> None:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal, TypeAlias, get_args
 
-from deckland.shared.deck import DEFAULT_RADIUS_M, DeckRadius
+from deckland.shared.deck import DEFAULT_RADIUS_M, HEAVE_LEAD_S, DeckRadius
 from deckland.shared.params import Bool, Choice, Float, Int, Params
 
 #: RTK fix names that may be required by ``min_fix``, best first
@@ -185,7 +185,7 @@ class FsmParams(Params, kw_only=True):
                                                        "from the autopilot's WPNAV_ACCEL_Z (GUIDED's limit) once the "
                                                        "gateway has read it (AutopilotParams.wpnav_accel_z_mps2)")] = True
     push_heave_lead_s: Annotated[float, Float("s", 0.0, 3.0, "predictive: how far ahead the controller takes the deck's heave rate "
-                                              "during the push (its heave_lead_s, the same 0.3)")] = 0.3
+                                              "during the push (its heave_lead_s: the same value)")] = HEAVE_LEAD_S
     max_contact_in_s: Annotated[float, Float("s", 0.5, 30.0, "predictive: contact must be predicted within this time (the forecast "
                                              "is not trusted further; a calm deck is taken as still after its end)")] = 10.0
     forecast_error_growth_1ps: Annotated[float, Float("1/s", 0.0, 5.0, "predictive: the predicted closing speed gets a margin of this "
@@ -228,6 +228,12 @@ class FsmParams(Params, kw_only=True):
                                                    "the vehicle over at 35 deg relative tilt in 9 m/s over the deck "
                                                    "(2 of 2400 steered landings); at 26 both landed after go-arounds, "
                                                    "at 24 more attempts gave up; 0: off")] = 26.0
+    push_start_max_lean_deg: Annotated[float, Float("deg", 0.0, 90.0, "predictive: FINAL starts the push only while "
+                                                    "the vehicle leans at most this much (a lull in the wind over the "
+                                                    "deck), so that a gust does not spend a retry on a push that "
+                                                    "touchdown_max_lean_deg ends (in 9 m/s over the deck: 480 of 480 "
+                                                    "landed at 24 deg, 473 of 480 with the rule off, 179 of 180 at 22 "
+                                                    "on the tuning seeds); 0: off")] = 24.0
     attempt_timeout_s: Annotated[float, Float("s", 0.0, 3600.0, "predictive: a landing attempt not on the deck this long "
                                               "after its land command gives up with the reason (HOVER, land flag "
                                               "cleared, as after max_retries) instead of waiting on until the "
