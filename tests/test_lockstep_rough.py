@@ -21,11 +21,12 @@ from deckland.lockstep import fly_landing
 #: ArduPilot's default WPNAV_ACCEL_Z (1 m/s^2), the quiescent window's 1 m/s^2: the vehicle of rounds one to three
 ACCEL_1 = {"sim": {"accel_z_mps2": 1.0}, "fsm": {"quiescent_max_heave_accel_mps2": 1.0, "push_heave_lead_s": 0.6},
            "controller": {"heave_lead_s": 0.6}}  # and the 0.6 s heave lead tuned for that vehicle
-ACCEL_1["fsm"]["rough_hold_height_m"] = 0.0  # and the 2 m hold of rounds one to four
+ACCEL_1["fsm"].update(rough_hold_height_m=0.0, push_start_max_lean_deg=0.0)  # and rounds one to four's FINAL
 THIRD = ACCEL_1
-#: the default before the fifth round: FINAL holds 2 m over the deck whatever its heave (no rough_hold_height_m). The
-#: tests of rounds one to four fly their rules on it; the fifth round's test flies the default against it.
-FOURTH = {"fsm": {"rough_hold_height_m": 0.0}}
+#: the default before the fifth round: FINAL holds 2 m over the deck whatever its heave (no rough_hold_height_m) and
+#: starts the push whatever the lean (no push_start_max_lean_deg). The tests of rounds one to four fly their rules on
+#: it; the fifth round's tests fly the default against it.
+FOURTH = {"fsm": {"rough_hold_height_m": 0.0, "push_start_max_lean_deg": 0.0}}
 OLD = {"estimator": {"forecast_model": "oscillator", "filter_time_constant_s": 2.63},
        "fsm": {"quiescent_window": False, "touchdown_window_go_around": False, "wind_limit_check": False,
                "mean_hold": False, "touchdown_descent_mps": 0.6, "touchdown_descent_calm_mps": 0.3,
@@ -157,3 +158,20 @@ def test_the_lower_hold_over_a_rough_deck_lands_where_the_2_m_hold_landed_hard(s
     fourth, new = fly(_profile(FOURTH)), fly(_profile(False))
     assert fourth.outcome == "hard_landing" and fourth.touchdown_rel_vz_mps > 1.0, fourth
     assert new.outcome == "landed" and new.touchdown_rel_vz_mps < 0.8, new
+
+
+@pytest.mark.parametrize(("sea", "seed"), [(3, 831859489), (4, 124665830)])
+def test_pushes_started_in_the_lulls_land_where_gusts_used_up_the_retries(sea, seed):
+    """push_start_max_lean_deg 24 (the fifth round): 12 m/s from astern (9 m/s over the deck), base seed 66666. With
+    the rule off, three pushes started in gusts and touchdown_max_lean_deg ended each (a retry): the landing gave up
+    with the reason; started in the lulls, it lands."""
+    from deckland.envelope import steered_profile
+
+    def fly(fsm: dict):
+        prof = _profile(False)
+        prof.setdefault("fsm", {}).update(fsm)
+        return fly_landing(steered_profile(prof, 180.0), wind_mps=12.0, sea_state=sea, seed=seed, deck_radius_m=1.0)
+
+    off, new = fly({"push_start_max_lean_deg": 0.0}), fly({})
+    assert off.outcome == "aborted" and "gave up after 3 go-arounds: leaning" in off.detail, off
+    assert new.outcome == "landed", new
