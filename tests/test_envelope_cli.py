@@ -195,8 +195,8 @@ def test_bad_recovery_course_is_refused(extra, capsys):
 
 
 def test_ship_speed_sets_the_recovery_speed_the_ship_flies():
-    """--ship-speed: the profile's [lockstep] ship_speed_mps, which the simulated ship runs at; downwind at 5 m/s the
-    wind over the deck is 2 m/s less than at 3 m/s."""
+    """--ship-speed: the profile's [lockstep] ship_speed_mps, which the simulated ship runs at (the loaded profile is
+    left as it was)."""
     from deckland.envelope import steered_profile, with_ship_speed
     from deckland.lockstep import fly_landing
 
