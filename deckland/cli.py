@@ -68,6 +68,12 @@ def check_config_file(cfg: dict[str, Any], path: str | None) -> None:
     """Refuse unknown sections and keys of a loaded config file (ConfigError naming the closest valid one)."""
     if cfg:
         check_config(cfg, config_keys(), source=f"config file {path}")
+        # what one service assumes of another (the services' params: imported only when there is a file)
+        from deckland.crosschecks import config_cross_checks
+
+        problems = config_cross_checks(cfg)
+        if problems:
+            raise ConfigError(f"config file {path}: " + "; ".join(problems))
 
 
 def join_negative_values(argv: list[str], options: tuple[str, ...] = POSITION_OPTIONS) -> list[str]:

@@ -46,6 +46,7 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 
+from deckland.crosschecks import cross_checks
 from deckland.envelope_stats import LandingResult
 from deckland.lockstep_core import ODOMETRY_RATE_HZ as ODOMETRY_RATE_HZ  # the run loop lives there (compiled)
 from deckland.lockstep_core import PEER_HEARTBEAT_TIMEOUT_S as PEER_HEARTBEAT_TIMEOUT_S
@@ -136,22 +137,11 @@ def validate_profile(profile: dict[str, Any]) -> Built:
             built[name] = load(cls, values)
         except ParamError as exc:
             problems.append(f"[{name}] " + "; ".join(f"{k}: {v}" for k, v in exc.errors.items()))
-    problems += _cross_checks(built)
+    problems += cross_checks(built.get("fsm"), built.get("controller"))
     if problems:
         raise ProfileError(f"profile {profile.get('name', '?')!r}: " + " | ".join(problems))
     return Built(name=str(profile.get("name", "custom")), sim_base=built["sim"],
                  **{k: v for k, v in built.items() if k != "sim"})
-
-
-def _cross_checks(built: dict[str, Any]) -> list[str]:
-    """Facts two services must agree on: the fsm's push model takes the deck's heave rate as far ahead as the
-    controller feeds it forward (``HEAVE_LEAD_S``), when the predictive policy models the vehicle's response."""
-    fsm, ctl = built.get("fsm"), built.get("controller")
-    if (fsm is None or ctl is None or fsm.permission_policy != "predictive" or not fsm.vehicle_response_model
-            or abs(fsm.push_heave_lead_s - ctl.heave_lead_s) <= 1e-9):
-        return []
-    return [f"[fsm] push_heave_lead_s ({fsm.push_heave_lead_s:g} s) must equal [controller] heave_lead_s "
-            f"({ctl.heave_lead_s:g} s): the push model flies the controller's lead"]
 
 
 @functools.lru_cache(maxsize=16)

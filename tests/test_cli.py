@@ -230,3 +230,40 @@ def test_completion_scripts(shell: str, tmp_path: Path):
 def test_completion_usage():
     assert deckland("completion").returncode == 2
     assert deckland("completion", "fish").returncode == 2
+
+
+# ------------------------------------------------------------------------------------------------ cross-service facts
+@pytest.mark.parametrize("text,expect", [
+    ("[fsm]\nvehicle_response_model = true\npush_heave_lead_s = 0.5\n",
+     "[fsm] push_heave_lead_s (0.5 s) must equal [controller] heave_lead_s (0.3 s)"),
+    ("[fsm]\nvehicle_response_model = true\n[controller.hexa2]\nheave_lead_s = 0.2\n",
+     "push_heave_lead_s (0.3 s) must equal [controller] heave_lead_s (0.2 s): the push model flies the "
+     "controller's lead (vehicle 'hexa2')"),
+])
+def test_a_config_that_sets_the_heave_leads_apart_is_refused(tmp_path: Path, text: str, expect: str):
+    """The fsm's push model and the controller's feed-forward use one heave lead: a config file that sets them
+    apart (with the model that uses the fsm's copy on) is refused at every service's start, as a profile is."""
+    path = tmp_path / "deckland.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as err:
+        cli.check_config_file(load_config(str(path)), str(path))
+    assert expect in str(err.value)
+
+
+@pytest.mark.parametrize("text", [
+    "[fsm]\npush_heave_lead_s = 0.5\n",  # the model that reads it is off: nothing to agree on
+    "[fsm]\nvehicle_response_model = true\npush_heave_lead_s = 0.5\n[controller]\nheave_lead_s = 0.5\n",
+    "[fsm.hexa2]\nvehicle_response_model = true\npush_heave_lead_s = 0.5\n[controller.hexa2]\nheave_lead_s = 0.5\n",
+])
+def test_configs_whose_heave_leads_agree_pass(tmp_path: Path, text: str):
+    path = tmp_path / "deckland.toml"
+    path.write_text(text)
+    cli.check_config_file(load_config(str(path)), str(path))
+
+
+def test_a_service_started_with_leads_apart_exits_2_before_it_starts(tmp_path: Path):
+    path = tmp_path / "deckland.toml"
+    path.write_text("[fsm]\nvehicle_response_model = true\npush_heave_lead_s = 0.5\n")
+    r = deckland("run", "controller", "--config", str(path), timeout=120.0)
+    assert r.returncode == 2, r.stderr
+    assert "must equal [controller] heave_lead_s" in r.stderr
