@@ -518,3 +518,68 @@ def test_thesis_profile_loads_if_present():
     _, c = _one_step(update(p, {"max_accel_horizontal_mps2": 0.0}), veh=(-1.0, -1.0, -10.0))
     # first step: integral = Ki e dt = 0 (dt = 0), so the command is Kp e per axis (x = north, y = east)
     assert c.vn_mps == pytest.approx(p.kp_horizontal) and c.ve_mps == pytest.approx(p.kp_east)
+
+
+# ------------------------------------------------------------------ crest guard
+def test_crest_down_is_the_highest_raw_deck_over_the_horizon():
+    from deckland.services.controller.core import crest_down
+
+    dk = deck(T0, d=0.0, fc=[0.0, -0.5, -1.0, -3.0, -1.0, -4.0])  # forecast every 0.25 s
+    assert crest_down(dk, 0.0, 0.5, 0.0) == pytest.approx(-1.0)  # samples 0..2
+    assert crest_down(dk, 0.0, 0.75, 0.0) == pytest.approx(-3.0)
+    assert crest_down(dk, 0.5, 0.25, 0.0) == pytest.approx(-3.0)  # 0.5 s old: samples 2..3
+    assert crest_down(dk, 0.0, 0.0, -0.2) == pytest.approx(-0.2)  # the current estimate counts
+    assert crest_down(dk, 0.0, 60.0, 0.0) == pytest.approx(-4.0)  # past the forecast's end: its last sample
+    assert crest_down(deck(T0, d=0.0), 0.0, 2.0, -0.7) == pytest.approx(-0.7)  # no forecast: the estimate
+
+
+def test_crest_guard_lifts_the_filtered_reference_over_a_predicted_crest():
+    """4 m over the filtered deck, a crest 3 m above the mean predicted 1 s ahead: the reference rises to 2 m over
+    the crest (climb, no descent feedforward); off (0), or tracking the raw deck, the reference stays."""
+    p = load(ControllerParams, {"kd_alt": 0.0, "ki_alt": 0.0, "max_accel_alt_mps2": 0.0})
+    dk = deck(T0, d=-1.0, filt=0.0, fc=[-1.0, -1.5, -2.0, -2.5, -3.0, -2.5])
+    ctl, c = _one_step(p, veh=(0.0, 0.0, -4.0), dk=dk, height_ref_m=4.0, use_filtered_deck=True,
+                       descent_rate_mps=1.0)
+    assert c.vd_mps == pytest.approx(p.kp_alt * (-5.0 - -4.0))  # reference -3 - 2 = -5: climb, ff 1 m/s dropped
+    assert ctl.mode == "hold: crest guard"
+    off = load(ControllerParams, {"kd_alt": 0.0, "ki_alt": 0.0, "max_accel_alt_mps2": 0.0, "crest_clearance_m": 0.0})
+    _, c = _one_step(off, veh=(0.0, 0.0, -4.0), dk=dk, height_ref_m=4.0, use_filtered_deck=True,
+                     descent_rate_mps=1.0)
+    assert c.vd_mps == pytest.approx(1.0)  # on the reference, descending as the fsm asks
+    ctl, c = _one_step(p, veh=(0.0, 0.0, -4.0), dk=dk, height_ref_m=3.0, use_filtered_deck=False)
+    assert ctl.mode == "track"  # over the raw deck the reference follows the heave already
+    far = deck(T0, d=-1.0, filt=0.0, fc=[-1.0, -1.2])
+    ctl, c = _one_step(p, veh=(0.0, 0.0, -4.0), dk=far, height_ref_m=4.0, use_filtered_deck=True)
+    assert ctl.mode == "track" and c.vd_mps == pytest.approx(0.0)  # 2.8 m over the crest: nothing to do
+
+
+def _descend_over_heave(params: ControllerParams, amplitude_m: float, period_s: float, duration_s: float = 30.0):
+    """Hold 4.3 m over the filtered (mean) deck, as DESCENT ends, while the raw deck heaves; the smallest clearance
+    between the vehicle and the raw deck (a plant with deckland's 2.5 m/s^2 vertical limit, 4 m/s climb)."""
+    ctl, pl = Controller(params), GuidedPlant(pos=(0.0, 0.0, -6.0), a_v=2.5)
+    w = 2.0 * math.pi / period_s
+    t, next_t, cmd, lowest = 0.0, 0.0, np.zeros(3), math.inf
+    while t < duration_s:
+        d = -amplitude_m * math.sin(w * t)
+        if t >= next_t - 1e-9:
+            next_t += 0.04
+            now = T0 + t
+            fc = [-amplitude_m * math.sin(w * (t + 0.25 * k)) for k in range(33)]
+            dk = deck(now, d=d, vd=-amplitude_m * w * math.cos(w * t), filt=0.0, fc=fc)
+            f = fsm(now, state="DESCENT", height_ref_m=4.3, use_filtered_deck=True, descent_rate_mps=0.0)
+            c = ctl.step(ControllerInputs(fsm=f, deck=dk, rtk=rtk(now, pl.pos, pl.vel), odometry=odo(now, pl.pos, pl.vel)),
+                         now)
+            cmd = np.array([c.vn_mps, c.ve_mps, c.vd_mps])
+        pl.step(cmd)
+        if t > 5.0:
+            lowest = min(lowest, d - pl.pos[2])
+        t += 0.01
+    return lowest
+
+
+def test_crest_guard_keeps_a_sea_state_6_crest_off_the_vehicle():
+    """A 4.5 m heave at 9 s (up to 3.1 m/s, sea state 6's largest): over the mean at 4.3 m the crests reach the
+    vehicle; with the guard (2 m, 2 s ahead) it climbs over each crest in time and keeps clear."""
+    off = load(ControllerParams, {"crest_clearance_m": 0.0})
+    assert _descend_over_heave(off, 4.5, 9.0) < 0.0  # the deck passes through the vehicle's height
+    assert _descend_over_heave(ControllerParams(), 4.5, 9.0) > 1.0  # 1.39 m measured

@@ -22,11 +22,12 @@ from deckland.lockstep import fly_landing
 ACCEL_1 = {"sim": {"accel_z_mps2": 1.0}, "fsm": {"quiescent_max_heave_accel_mps2": 1.0, "push_heave_lead_s": 0.6},
            "controller": {"heave_lead_s": 0.6}}  # and the 0.6 s heave lead tuned for that vehicle
 ACCEL_1["fsm"].update(rough_hold_height_m=0.0, push_start_max_lean_deg=0.0)  # and rounds one to four's FINAL
+ACCEL_1["controller"]["crest_clearance_m"] = 0.0  # and no crest guard (the sixth round's)
 THIRD = ACCEL_1
 #: the default before the fifth round: FINAL holds 2 m over the deck whatever its heave (no rough_hold_height_m) and
 #: starts the push whatever the lean (no push_start_max_lean_deg). The tests of rounds one to four fly their rules on
 #: it; the fifth round's tests fly the default against it.
-FOURTH = {"fsm": {"rough_hold_height_m": 0.0, "push_start_max_lean_deg": 0.0}}
+FOURTH = {"fsm": {"rough_hold_height_m": 0.0, "push_start_max_lean_deg": 0.0}, "controller": {"crest_clearance_m": 0.0}}
 OLD = {"estimator": {"forecast_model": "oscillator", "filter_time_constant_s": 2.63},
        "fsm": {"quiescent_window": False, "touchdown_window_go_around": False, "wind_limit_check": False,
                "mean_hold": False, "touchdown_descent_mps": 0.6, "touchdown_descent_calm_mps": 0.3,
@@ -175,3 +176,20 @@ def test_pushes_started_in_the_lulls_land_where_gusts_used_up_the_retries(sea, s
     off, new = fly({"push_start_max_lean_deg": 0.0}), fly({})
     assert off.outcome == "aborted" and "gave up after 3 go-arounds: leaning" in off.detail, off
     assert new.outcome == "landed", new
+
+
+@pytest.mark.parametrize(("wind", "seed"), [(0.0, 1427809957), (8.0, 1310258253)])
+def test_the_crest_guard_keeps_a_sea_state_6_crest_off_the_descending_vehicle(wind, seed):
+    """crest_clearance_m 2 (the sixth round; base seed 31337, ship steered downwind). DESCENT tracks the wave-filtered
+    deck down to 4.3 m above it; without the guard a crest rising at 3.2 m/s met the vehicle 12 s after the land
+    command, as FINAL began (1.21 and 1.45 m/s). With it the vehicle climbs over the crest and lands later."""
+    from deckland.envelope import steered_profile
+
+    def fly(controller: dict):
+        prof = _profile(False)
+        prof.setdefault("controller", {}).update(controller)
+        return fly_landing(steered_profile(prof, 180.0), wind_mps=wind, sea_state=6, seed=seed, deck_radius_m=1.0)
+
+    off, new = fly({"crest_clearance_m": 0.0}), fly({})
+    assert off.outcome == "hard_landing" and off.time_to_land_s < 13.0, off
+    assert new.outcome == "landed" and new.time_to_land_s > 20.0, new

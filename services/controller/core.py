@@ -137,6 +137,19 @@ def forecast_rate(deck: DeckState, at_s: float) -> float | None:
     return rate
 
 
+def crest_down(deck: DeckState, age_s: float, horizon_s: float, down_now: float) -> float:
+    """The highest (least down, NED) the raw deck is predicted to be from ``age_s`` to ``age_s + horizon_s`` after
+    ``deck.sample_time_s``: the forecast's samples over that span and ``down_now``, the current estimate."""
+    fc, step = deck.forecast_down_m, deck.forecast_step_s
+    top = down_now
+    if len(fc) == 0 or step <= 0.0:
+        return top
+    k1 = min(int(math.ceil((age_s + horizon_s) / step)), len(fc) - 1)
+    for k in range(max(int(age_s / step), 0), k1 + 1):
+        top = min(top, fc[k])
+    return top
+
+
 def _hypot(x: float, y: float) -> float:
     # numpy's hypot (the C library's), not math.hypot: the two differ in the last bit for some inputs
     return float(np.hypot(x, y))
@@ -350,6 +363,11 @@ class Controller:
                 vd_hi = min(vd_hi, deck_rate)  # no descent relative to the tracked deck
             z_ref = deck_ref - height_ref
             ff_z = rate + deck_rate
+            if use_filtered and p.crest_clearance_m > 0.0:  # the mean does not see the crests: keep clear of them
+                z_crest = crest_down(ref_deck, lead, p.crest_horizon_s, deck_down_raw) - p.crest_clearance_m
+                if z_ref > z_crest:
+                    z_ref, ff_z = z_crest, min(ff_z, 0.0)
+                    flags.append("crest guard")
 
         # ---------------- horizontal law
         err_n, err_e = t_n - veh.n, t_e - veh.e

@@ -73,6 +73,13 @@ class ControllerParams(Params, kw_only=True):
                                          "than at ArduPilot's 1 m/s^2, for which 0.6 was tuned; at 0.6 (and 0.9, 0.15, "
                                          "0) its touchdowns closed faster at sea states 4-5 in the lockstep sweeps; the fsm's "
                                          "push_heave_lead_s must be the same")] = HEAVE_LEAD_S
+    crest_clearance_m: Annotated[float, Float("m", 0.0, 10.0, "While tracking the wave-filtered deck (DESCENT, a mean hold, "
+                                              "the stale-FSM hold over it), keep at least this far above the raw deck's "
+                                              "highest point predicted within crest_horizon_s: at sea state 6 a crest "
+                                              "rises at 3 m/s, faster than the vehicle stops a 1 m/s descent and climbs "
+                                              "(0: off, as the thesis)")] = 2.0
+    crest_horizon_s: Annotated[float, Float("s", 0.0, 10.0, "How far ahead crest_clearance_m looks along the deck forecast "
+                                            "(0: the current raw deck only)")] = 2.0
     # output limits (thesis Table 6.7)
     max_ascent_mps: Annotated[float, Float("m/s", 0.1, 10.0, "Largest climb rate commanded")] = 4.0
     max_descent_mps: Annotated[float, Float("m/s", 0.1, 10.0, "Largest descent rate commanded")] = 2.5
