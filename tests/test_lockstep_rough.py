@@ -21,13 +21,16 @@ from deckland.lockstep import fly_landing
 #: ArduPilot's default WPNAV_ACCEL_Z (1 m/s^2), the quiescent window's 1 m/s^2: the vehicle of rounds one to three
 ACCEL_1 = {"sim": {"accel_z_mps2": 1.0}, "fsm": {"quiescent_max_heave_accel_mps2": 1.0, "push_heave_lead_s": 0.6},
            "controller": {"heave_lead_s": 0.6}}  # and the 0.6 s heave lead tuned for that vehicle
-ACCEL_1["fsm"].update(rough_hold_height_m=0.0, push_start_max_lean_deg=0.0)  # and rounds one to four's FINAL
+ACCEL_1["fsm"].update(rough_hold_height_m=0.0, push_start_max_lean_deg=0.0,  # and rounds one to four's FINAL
+                      attempt_timeout_s=120.0)  # and their patience
 ACCEL_1["controller"]["crest_clearance_m"] = 0.0  # and no crest guard (the sixth round's)
 THIRD = ACCEL_1
 #: the default before the fifth round: FINAL holds 2 m over the deck whatever its heave (no rough_hold_height_m) and
-#: starts the push whatever the lean (no push_start_max_lean_deg). The tests of rounds one to four fly their rules on
+#: starts the push whatever the lean (no push_start_max_lean_deg); no crest guard, 120 s patience (the sixth round's). The
+#: tests of rounds one to four fly their rules on
 #: it; the fifth round's tests fly the default against it.
-FOURTH = {"fsm": {"rough_hold_height_m": 0.0, "push_start_max_lean_deg": 0.0}, "controller": {"crest_clearance_m": 0.0}}
+FOURTH = {"fsm": {"rough_hold_height_m": 0.0, "push_start_max_lean_deg": 0.0, "attempt_timeout_s": 120.0},
+          "controller": {"crest_clearance_m": 0.0}}
 OLD = {"estimator": {"forecast_model": "oscillator", "filter_time_constant_s": 2.63},
        "fsm": {"quiescent_window": False, "touchdown_window_go_around": False, "wind_limit_check": False,
                "mean_hold": False, "touchdown_descent_mps": 0.6, "touchdown_descent_calm_mps": 0.3,
@@ -193,3 +196,20 @@ def test_the_crest_guard_keeps_a_sea_state_6_crest_off_the_descending_vehicle(wi
     off, new = fly({"crest_clearance_m": 0.0}), fly({})
     assert off.outcome == "hard_landing" and off.time_to_land_s < 13.0, off
     assert new.outcome == "landed" and new.time_to_land_s > 20.0, new
+
+
+@pytest.mark.parametrize(("wind", "seed"), [(0.0, 1784566868), (8.0, 1728958616)])
+def test_at_sea_state_6_the_longer_patience_lands_where_120_s_gave_up(wind, seed):
+    """attempt_timeout_s 200 (the sixth round; base seed 27182, ship steered downwind): at sea state 6 the forecast
+    can show no quiescent window for a minute or more. With 120 s the attempt gave up with the reason; with 200 s
+    the window came (127 and 136 s after the land command) and the landing closed gently."""
+    from deckland.envelope import steered_profile
+
+    def fly(fsm: dict):
+        prof = _profile(False)
+        prof.setdefault("fsm", {}).update(fsm)
+        return fly_landing(steered_profile(prof, 180.0), wind_mps=wind, sea_state=6, seed=seed, deck_radius_m=1.0)
+
+    short, new = fly({"attempt_timeout_s": 120.0}), fly({})
+    assert short.outcome == "aborted" and "gave up: not landed 120 s after the land command" in short.detail, short
+    assert new.outcome == "landed" and 120.0 < new.time_to_land_s < 200.0 and new.touchdown_rel_vz_mps < 0.8, new

@@ -237,7 +237,9 @@ class FsmParams(Params, kw_only=True):
     attempt_timeout_s: Annotated[float, Float("s", 0.0, 3600.0, "predictive: a landing attempt not on the deck this long "
                                               "after its land command gives up with the reason (HOVER, land flag "
                                               "cleared, as after max_retries) instead of waiting on until the "
-                                              "operator's patience or the battery ends; 0: off")] = 120.0
+                                              "operator's patience or the battery ends; 0: off. 200: at sea state 6 "
+                                              "a quiescent window can take minutes to come (the lockstep sweeps' "
+                                              "give-ups at 120 s landed 127-196 s after the command)")] = 200.0
     # ---------------------------------------------------------------- wind: station keeping at the lean limit
     wind_limit_check: Annotated[bool, Bool("Detect station keeping the vehicle cannot do (its lean near the autopilot's "
                                            "ANGLE_MAX while the horizontal error grows) and refuse/stop the landing with "
