@@ -383,11 +383,22 @@ def test_float_vehicle_fix_falls_back_to_odometry():
 
 
 def test_touchdown_descends_relative_to_the_deck_and_tracks():
-    p = load(ControllerParams, {"heave_lead_s": 0.0})
+    p = load(ControllerParams, {"heave_lead_s": 0.0, "touchdown_closing_gain": 0.0})
     _, c = _one_step(p, veh=(0.0, 0.0, -1.0), dk=deck(T0, n=0.5, vn=3.0, d=0.0, vd=-0.6), touchdown=True,
                      descent_rate_mps=0.5, height_ref_m=0.0, state="TOUCHDOWN")
     assert c.vd_mps == pytest.approx(-0.6 + 0.5)  # deck rising at 0.6 m/s: vehicle still closes at 0.5 m/s
     assert c.vn_mps > 3.0  # deck velocity fed forward + error 0.5 m north
+
+
+def test_touchdown_feeds_the_measured_closing_speed_back():
+    """Commanded 0.5 m/s relative; the vehicle descends at 0.2 while the deck rises at 0.6 (closing 0.8 m/s, too
+    fast): the gain times the 0.3 m/s excess comes off the command. Closing too slowly adds to it."""
+    p = load(ControllerParams, {"heave_lead_s": 0.0, "touchdown_closing_gain": 1.0})
+    kw = dict(touchdown=True, descent_rate_mps=0.5, height_ref_m=0.0, state="TOUCHDOWN")
+    _, c = _one_step(p, veh=(0.0, 0.0, -1.0), vvel=(0.0, 0.0, 0.2), dk=deck(T0, d=0.0, vd=-0.6), **kw)
+    assert c.vd_mps == pytest.approx(-0.6 + 0.5 + 1.0 * (0.5 - 0.8))
+    _, c = _one_step(p, veh=(0.0, 0.0, -1.0), vvel=(0.0, 0.0, -0.6), dk=deck(T0, d=0.0, vd=-0.6), **kw)
+    assert c.vd_mps == pytest.approx(-0.6 + 0.5 + 1.0 * (0.5 - 0.0))  # following the deck, not closing: more
 
 
 def test_yaw_modes():
@@ -415,7 +426,8 @@ def test_params_refuse_bad_values():
 # ------------------------------------------------------------------ estimator + controller + GUIDED-like plant
 
 
-def _deck_loop(sea_state: int, heave_lead_s: float, touchdown_at_s: float | None, duration_s: float, seed: int = 5):
+def _deck_loop(sea_state: int, heave_lead_s: float, touchdown_at_s: float | None, duration_s: float, seed: int = 5,
+               closing_gain: float = 0.0, accel_z_mps2: float = 1.0):
     """The simulator's ship in an irregular sea -> platform RTK at 10 Hz -> PlatformEstimator -> Controller (raw deck,
     2 m above it, then touchdown at 0.5 m/s) -> plant. Returns (height errors while holding, closing speed at contact)."""
     waves = pytest.importorskip("deckland.services.sim.waves", reason="the simulator's waves module is not there")
@@ -427,8 +439,8 @@ def _deck_loop(sea_state: int, heave_lead_s: float, touchdown_at_s: float | None
     sea = waves.Sea(rng, sea_state)
     ship = ship_mod.Ship(rng, 0.0, 0.0, 0.0, 4.0, route="turning", turn_period_s=40.0)
     est = PlatformEstimator(EstimatorParams())
-    ctl = Controller(load(ControllerParams, {"heave_lead_s": heave_lead_s}))
-    pl = GuidedPlant(pos=(0.0, 0.0, -2.0))
+    ctl = Controller(load(ControllerParams, {"heave_lead_s": heave_lead_s, "touchdown_closing_gain": closing_gain}))
+    pl = GuidedPlant(pos=(0.0, 0.0, -2.0), a_v=accel_z_mps2)
     t, next_meas, next_ctl, cmd = 0.0, 0.0, 0.0, np.zeros(3)
     hold_err, closing = [], None
     while t < duration_s:
@@ -480,6 +492,23 @@ def test_touchdown_closing_speed_is_the_commanded_rate():
     print("closing speeds at contact (commanded 0.5 m/s relative):", ", ".join(f"{s:.2f}" for s in speeds))
     assert all(0.05 < s < 1.1 for s in speeds)
     assert abs(float(np.mean(speeds)) - 0.5) < 0.2
+
+
+def test_closing_feedback_keeps_the_contact_near_the_commanded_rate():
+    """Sea state 5, a vehicle at deckland's 2.5 m/s^2: the autopilot's lag lets the heave's turns open or close the
+    gap faster than commanded; with the measured closing speed fed back the contacts scatter less about 0.5 m/s."""
+    def spread(gain: float) -> float:
+        speeds = []
+        for k in range(8):
+            start = 70.0 + 1.7 * k
+            _, closing = _deck_loop(5, 0.3, start, start + 20.0, seed=20 + k, closing_gain=gain, accel_z_mps2=2.5)
+            assert closing is not None, "no contact"
+            speeds.append(closing)
+        return float(np.sqrt(np.mean((np.array(speeds) - 0.5) ** 2)))
+
+    open_loop, closed = spread(0.0), spread(1.0)
+    print(f"closing speed rms about 0.5 m/s: open loop {open_loop:.3f}, gain 1 {closed:.3f}")
+    assert closed < 0.7 * open_loop
 
 
 def test_engaged_without_any_deck_holds_position_and_altitude():

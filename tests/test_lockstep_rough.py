@@ -23,14 +23,14 @@ ACCEL_1 = {"sim": {"accel_z_mps2": 1.0}, "fsm": {"quiescent_max_heave_accel_mps2
            "controller": {"heave_lead_s": 0.6}}  # and the 0.6 s heave lead tuned for that vehicle
 ACCEL_1["fsm"].update(rough_hold_height_m=0.0, push_start_max_lean_deg=0.0,  # and rounds one to four's FINAL
                       attempt_timeout_s=120.0)  # and their patience
-ACCEL_1["controller"]["crest_clearance_m"] = 0.0  # and no crest guard (the sixth round's)
+ACCEL_1["controller"].update(crest_clearance_m=0.0, touchdown_closing_gain=0.0)  # and the sixth round's off
 THIRD = ACCEL_1
 #: the default before the fifth round: FINAL holds 2 m over the deck whatever its heave (no rough_hold_height_m) and
-#: starts the push whatever the lean (no push_start_max_lean_deg); no crest guard, 120 s patience (the sixth round's). The
-#: tests of rounds one to four fly their rules on
-#: it; the fifth round's tests fly the default against it.
+#: starts the push whatever the lean (no push_start_max_lean_deg); no crest guard, 120 s patience and an open-loop push
+#: (the sixth round's). The tests of rounds one to four fly their rules on it; the fifth round's tests fly the default
+#: against it.
 FOURTH = {"fsm": {"rough_hold_height_m": 0.0, "push_start_max_lean_deg": 0.0, "attempt_timeout_s": 120.0},
-          "controller": {"crest_clearance_m": 0.0}}
+          "controller": {"crest_clearance_m": 0.0, "touchdown_closing_gain": 0.0}}
 OLD = {"estimator": {"forecast_model": "oscillator", "filter_time_constant_s": 2.63},
        "fsm": {"quiescent_window": False, "touchdown_window_go_around": False, "wind_limit_check": False,
                "mean_hold": False, "touchdown_descent_mps": 0.6, "touchdown_descent_calm_mps": 0.3,
@@ -213,3 +213,20 @@ def test_at_sea_state_6_the_longer_patience_lands_where_120_s_gave_up(wind, seed
     short, new = fly({"attempt_timeout_s": 120.0}), fly({})
     assert short.outcome == "aborted" and "gave up: not landed 120 s after the land command" in short.detail, short
     assert new.outcome == "landed" and 120.0 < new.time_to_land_s < 200.0 and new.touchdown_rel_vz_mps < 0.8, new
+
+
+@pytest.mark.parametrize(("wind", "seed"), [(8.0, 287000871), (0.0, 172264630)])
+def test_the_closing_feedback_lands_where_the_open_loop_push_was_hit_at_a_trough(wind, seed):
+    """touchdown_closing_gain 1 (the sixth round; base seed 66666, ship steered downwind). The open-loop push (the
+    deck's forecast rate plus 0.4 m/s) followed a falling deck ~0.3 s late; at the trough the deck turned up while
+    the vehicle still descended, and closed at 1.12 / 1.03 m/s. With the measured closing speed fed back: gentle."""
+    from deckland.envelope import steered_profile
+
+    def fly(controller: dict):
+        prof = _profile(False)
+        prof.setdefault("controller", {}).update(controller)
+        return fly_landing(steered_profile(prof, 180.0), wind_mps=wind, sea_state=6, seed=seed, deck_radius_m=1.0)
+
+    open_loop, new = fly({"touchdown_closing_gain": 0.0}), fly({})
+    assert open_loop.outcome == "hard_landing" and open_loop.touchdown_rel_vz_mps > 1.0, open_loop
+    assert new.outcome == "landed" and new.touchdown_rel_vz_mps < 0.85, new

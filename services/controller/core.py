@@ -386,7 +386,10 @@ class Controller:
         # ---------------- vertical law
         if touchdown:
             assert ref_deck is not None
-            vd = min(max(self._deck_rate(ref_deck, now) + last.descent_rate_mps, vd_lo), vd_hi)
+            vd = self._deck_rate(ref_deck, now) + last.descent_rate_mps
+            if p.touchdown_closing_gain > 0.0:  # the closing speed the vehicle flies, fed back
+                vd += p.touchdown_closing_gain * (last.descent_rate_mps - (veh.vd - ref_deck.vd_mps))
+            vd = min(max(vd, vd_lo), vd_hi)
             err_z = z_ref - veh.d
             self.mode = "touchdown"
         else:

@@ -73,6 +73,15 @@ class ControllerParams(Params, kw_only=True):
                                          "than at ArduPilot's 1 m/s^2, for which 0.6 was tuned; at 0.6 (and 0.9, 0.15, "
                                          "0) its touchdowns closed faster at sea states 4-5 in the lockstep sweeps; the fsm's "
                                          "push_heave_lead_s must be the same")] = HEAVE_LEAD_S
+    touchdown_closing_gain: Annotated[float, Float("1", 0.0, 3.0, "In the touchdown push, this gain times (the FSM's descent rate "
+                                                   "minus the measured closing speed, vehicle vd - deck vd) is added "
+                                                   "to the command: the autopilot's velocity loop lags the heave, and "
+                                                   "near a trough the deck's rise closes faster than commanded "
+                                                   "(0: open loop, the deck's rate plus the descent rate, as the "
+                                                   "thesis; 1: p99 closing at sea states 5-6 0.73-0.85 m/s against "
+                                                   "0.86-1.13 open loop in the lockstep sweeps; the loop through the "
+                                                   "autopilot's 0.39 s delay and 0.47 s lag has a gain margin of "
+                                                   "about 2.5)")] = 1.0
     crest_clearance_m: Annotated[float, Float("m", 0.0, 10.0, "While tracking the wave-filtered deck (DESCENT, a mean hold, "
                                               "the stale-FSM hold over it), keep at least this far above the raw deck's "
                                               "highest point predicted within crest_horizon_s: at sea state 6 a crest "
