@@ -392,13 +392,14 @@ def test_touchdown_descends_relative_to_the_deck_and_tracks():
 
 def test_touchdown_feeds_the_measured_closing_speed_back():
     """Commanded 0.5 m/s relative; the vehicle descends at 0.2 while the deck rises at 0.6 (closing 0.8 m/s, too
-    fast): the gain times the 0.3 m/s excess comes off the command. Closing too slowly adds to it."""
+    fast): the gain times the 0.3 m/s excess comes off the command. Closing too slowly changes nothing: chasing a
+    falling deck in strong wind leans the vehicle over (less thrust, the same drag), 35 deg at contact at wind 12."""
     p = load(ControllerParams, {"heave_lead_s": 0.0, "touchdown_closing_gain": 1.0})
     kw = dict(touchdown=True, descent_rate_mps=0.5, height_ref_m=0.0, state="TOUCHDOWN")
     _, c = _one_step(p, veh=(0.0, 0.0, -1.0), vvel=(0.0, 0.0, 0.2), dk=deck(T0, d=0.0, vd=-0.6), **kw)
     assert c.vd_mps == pytest.approx(-0.6 + 0.5 + 1.0 * (0.5 - 0.8))
     _, c = _one_step(p, veh=(0.0, 0.0, -1.0), vvel=(0.0, 0.0, -0.6), dk=deck(T0, d=0.0, vd=-0.6), **kw)
-    assert c.vd_mps == pytest.approx(-0.6 + 0.5 + 1.0 * (0.5 - 0.0))  # following the deck, not closing: more
+    assert c.vd_mps == pytest.approx(-0.6 + 0.5)  # following the deck, not closing: the open-loop command
 
 
 def test_yaw_modes():
@@ -494,21 +495,22 @@ def test_touchdown_closing_speed_is_the_commanded_rate():
     assert abs(float(np.mean(speeds)) - 0.5) < 0.2
 
 
-def test_closing_feedback_keeps_the_contact_near_the_commanded_rate():
-    """Sea state 5, a vehicle at deckland's 2.5 m/s^2: the autopilot's lag lets the heave's turns open or close the
-    gap faster than commanded; with the measured closing speed fed back the contacts scatter less about 0.5 m/s."""
-    def spread(gain: float) -> float:
-        speeds = []
-        for k in range(8):
+def test_closing_feedback_takes_the_fastest_contacts_down():
+    """Sea state 5, a vehicle at deckland's 2.5 m/s^2: the autopilot's lag lets the heave's turns close the gap
+    faster than commanded (0.5 m/s); with the excess fed back the fastest contacts are slower."""
+    def speeds(gain: float) -> np.ndarray:
+        out = []
+        for k in range(16):
             start = 70.0 + 1.7 * k
             _, closing = _deck_loop(5, 0.3, start, start + 20.0, seed=20 + k, closing_gain=gain, accel_z_mps2=2.5)
             assert closing is not None, "no contact"
-            speeds.append(closing)
-        return float(np.sqrt(np.mean((np.array(speeds) - 0.5) ** 2)))
+            out.append(closing)
+        return np.array(out)
 
-    open_loop, closed = spread(0.0), spread(1.0)
-    print(f"closing speed rms about 0.5 m/s: open loop {open_loop:.3f}, gain 1 {closed:.3f}")
-    assert closed < 0.7 * open_loop
+    open_loop, closed = speeds(0.0), speeds(1.0)
+    print(f"closing speeds, open loop: {np.round(open_loop, 2)}; gain 1: {np.round(closed, 2)}")
+    assert np.sum(closed > 0.8) <= np.sum(open_loop > 0.8) / 2
+    assert closed.max() < open_loop.max()
 
 
 def test_engaged_without_any_deck_holds_position_and_altitude():

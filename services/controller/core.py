@@ -387,8 +387,9 @@ class Controller:
         if touchdown:
             assert ref_deck is not None
             vd = self._deck_rate(ref_deck, now) + last.descent_rate_mps
-            if p.touchdown_closing_gain > 0.0:  # the closing speed the vehicle flies, fed back
-                vd += p.touchdown_closing_gain * (last.descent_rate_mps - (veh.vd - ref_deck.vd_mps))
+            excess = (veh.vd - ref_deck.vd_mps) - last.descent_rate_mps  # closing faster than asked
+            if p.touchdown_closing_gain > 0.0 and excess > 0.0:  # (slower only delays the contact: no chase)
+                vd -= p.touchdown_closing_gain * excess
             vd = min(max(vd, vd_lo), vd_hi)
             err_z = z_ref - veh.d
             self.mode = "touchdown"
