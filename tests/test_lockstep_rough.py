@@ -51,6 +51,20 @@ def _profile(old: bool | dict) -> dict:
     return prof
 
 
+def _fly_steered(prof: dict, *, wind: float, sea: int, seed: int):
+    """One landing of ``prof`` with the ship steered downwind (as the signed sweeps fly), on a 1.0 m deck."""
+    from deckland.envelope import steered_profile
+
+    return fly_landing(steered_profile(prof, 180.0), wind_mps=wind, sea_state=sea, seed=seed, deck_radius_m=1.0)
+
+
+def _with(section: str, values: dict) -> dict:
+    """The default profile with ``values`` set in ``[section]``."""
+    prof = _profile(False)
+    prof.setdefault(section, {}).update(values)
+    return prof
+
+
 @pytest.mark.parametrize("seed", [1, 5])
 def test_sea_state_6_new_policy_never_lands_hard_where_the_old_did(seed):
     """Seed 5 lands; on seed 1 the windows keep closing and the FSM gives up (attempt_timeout_s or max_retries),
@@ -154,12 +168,8 @@ def test_the_lower_hold_over_a_rough_deck_lands_where_the_2_m_hold_landed_hard(s
     """rough_hold_height_m 1.2 (the fifth round): over a rough deck FINAL holds 1.2 m above it, so the push lasts 3 s
     instead of 5 and needs the forecast 3 s ahead, not 5.5; the 2 m hold's pushes met surges the forecast had missed.
     Ship steered downwind (as in the signed sweeps)."""
-    from deckland.envelope import steered_profile
-
-    def fly(prof: dict):
-        return fly_landing(steered_profile(prof, 180.0), wind_mps=wind, sea_state=sea, seed=seed, deck_radius_m=1.0)
-
-    fourth, new = fly(_profile(FOURTH)), fly(_profile(False))
+    kw = dict(wind=wind, sea=sea, seed=seed)
+    fourth, new = _fly_steered(_profile(FOURTH), **kw), _fly_steered(_profile(False), **kw)
     assert fourth.outcome == "hard_landing" and fourth.touchdown_rel_vz_mps > 1.0, fourth
     assert new.outcome == "landed" and new.touchdown_rel_vz_mps < 0.8, new
 
@@ -169,12 +179,8 @@ def test_pushes_started_in_the_lulls_land_where_gusts_used_up_the_retries(sea, s
     """push_start_max_lean_deg 24 (the fifth round): 12 m/s from astern (9 m/s over the deck), base seed 66666. With
     the rule off, three pushes started in gusts and touchdown_max_lean_deg ended each (a retry): the landing gave up
     with the reason; started in the lulls, it lands."""
-    from deckland.envelope import steered_profile
-
     def fly(fsm: dict):
-        prof = _profile(False)
-        prof.setdefault("fsm", {}).update(fsm)
-        return fly_landing(steered_profile(prof, 180.0), wind_mps=12.0, sea_state=sea, seed=seed, deck_radius_m=1.0)
+        return _fly_steered(_with("fsm", fsm), wind=12.0, sea=sea, seed=seed)
 
     off, new = fly({"push_start_max_lean_deg": 0.0}), fly({})
     assert off.outcome == "aborted" and "gave up after 3 go-arounds: leaning" in off.detail, off
@@ -186,12 +192,8 @@ def test_the_crest_guard_keeps_a_sea_state_6_crest_off_the_descending_vehicle(wi
     """crest_clearance_m 2 (the sixth round; base seed 31337, ship steered downwind). DESCENT tracks the wave-filtered
     deck down to 4.3 m above it; without the guard a crest rising at 3.2 m/s met the vehicle 12 s after the land
     command, as FINAL began (1.21 and 1.45 m/s). With it the vehicle climbs over the crest and lands later."""
-    from deckland.envelope import steered_profile
-
     def fly(controller: dict):
-        prof = _profile(False)
-        prof.setdefault("controller", {}).update(controller)
-        return fly_landing(steered_profile(prof, 180.0), wind_mps=wind, sea_state=6, seed=seed, deck_radius_m=1.0)
+        return _fly_steered(_with("controller", controller), wind=wind, sea=6, seed=seed)
 
     off, new = fly({"crest_clearance_m": 0.0}), fly({})
     assert off.outcome == "hard_landing" and off.time_to_land_s < 13.0, off
@@ -203,12 +205,8 @@ def test_at_sea_state_6_the_longer_patience_lands_where_120_s_gave_up(wind, seed
     """attempt_timeout_s 200 (the sixth round; base seed 27182, ship steered downwind): at sea state 6 the forecast
     can show no quiescent window for a minute or more. With 120 s the attempt gave up with the reason; with 200 s
     the window came (127 and 136 s after the land command) and the landing closed gently."""
-    from deckland.envelope import steered_profile
-
     def fly(fsm: dict):
-        prof = _profile(False)
-        prof.setdefault("fsm", {}).update(fsm)
-        return fly_landing(steered_profile(prof, 180.0), wind_mps=wind, sea_state=6, seed=seed, deck_radius_m=1.0)
+        return _fly_steered(_with("fsm", fsm), wind=wind, sea=6, seed=seed)
 
     short, new = fly({"attempt_timeout_s": 120.0}), fly({})
     assert short.outcome == "aborted" and "gave up: not landed 120 s after the land command" in short.detail, short
@@ -220,12 +218,8 @@ def test_the_closing_feedback_lands_where_the_open_loop_push_was_hit_at_a_trough
     """touchdown_closing_gain 1 (the sixth round; base seed 66666, ship steered downwind). The open-loop push (the
     deck's forecast rate plus 0.4 m/s) followed a falling deck ~0.3 s late; at the trough the deck turned up while
     the vehicle still descended, and closed at 1.00 / 1.03 m/s. With the excess closing speed fed back: gentle."""
-    from deckland.envelope import steered_profile
-
     def fly(controller: dict):
-        prof = _profile(False)
-        prof.setdefault("controller", {}).update(controller)
-        return fly_landing(steered_profile(prof, 180.0), wind_mps=wind, sea_state=6, seed=seed, deck_radius_m=1.0)
+        return _fly_steered(_with("controller", controller), wind=wind, sea=6, seed=seed)
 
     open_loop, new = fly({"touchdown_closing_gain": 0.0}), fly({})
     assert open_loop.outcome == "hard_landing" and open_loop.touchdown_rel_vz_mps >= 1.0, open_loop
