@@ -402,6 +402,33 @@ def test_touchdown_feeds_the_measured_closing_speed_back():
     assert c.vd_mps == pytest.approx(-0.6 + 0.5)  # following the deck, not closing: the open-loop command
 
 
+def test_touchdown_flare_tapers_the_rate_near_the_deck():
+    """Above the flare height the FSM's rate; below it the rate relative to the deck tapers linearly in the height to
+    the flare rate at the deck (the autopilot lags ~0.9 s: the taper must begin before the last half metre)."""
+    p = load(ControllerParams, {"heave_lead_s": 0.0, "touchdown_closing_gain": 0.0, "touchdown_flare_height_m": 1.0,
+                                "touchdown_flare_rate_mps": 0.2})
+    kw = dict(touchdown=True, descent_rate_mps=0.4, height_ref_m=0.0, state="TOUCHDOWN")
+    dk = deck(T0, d=0.0, vd=0.1)
+    for height, rate in ((2.0, 0.4), (1.0, 0.4), (0.5, 0.3), (0.0, 0.2)):
+        _, c = _one_step(p, veh=(0.0, 0.0, -height), dk=dk, **kw)
+        assert c.vd_mps == pytest.approx(0.1 + rate), height
+    off = load(ControllerParams, {"heave_lead_s": 0.0, "touchdown_closing_gain": 0.0, "touchdown_flare_height_m": 0.0})
+    _, c = _one_step(off, veh=(0.0, 0.0, -0.2), dk=dk, **kw)
+    assert c.vd_mps == pytest.approx(0.1 + 0.4)  # no flare: the FSM's rate to the contact
+    slow = dict(kw, descent_rate_mps=0.15)
+    _, c = _one_step(p, veh=(0.0, 0.0, -0.2), dk=dk, **slow)
+    assert c.vd_mps == pytest.approx(0.1 + 0.15)  # never faster than the FSM asks
+
+
+def test_touchdown_flare_feedback_aims_at_the_flared_rate():
+    """The closing feedback compares the measured closing speed with the flared rate, not the FSM's."""
+    p = load(ControllerParams, {"heave_lead_s": 0.0, "touchdown_closing_gain": 1.0, "touchdown_flare_height_m": 1.0,
+                                "touchdown_flare_rate_mps": 0.2})
+    kw = dict(touchdown=True, descent_rate_mps=0.4, height_ref_m=0.0, state="TOUCHDOWN")
+    _, c = _one_step(p, veh=(0.0, 0.0, -0.5), vvel=(0.0, 0.0, 0.5), dk=deck(T0, d=0.0, vd=0.0), **kw)
+    assert c.vd_mps == pytest.approx(0.3 - 1.0 * (0.5 - 0.3))
+
+
 def test_yaw_modes():
     veh = (0.0, 0.0, -5.0)
 

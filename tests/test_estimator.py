@@ -5,11 +5,18 @@ RTK at 10 Hz with noise, each solution arriving 0.1 s after its epoch. Every num
 
 from __future__ import annotations
 
+import collections
 import math
 
 import numpy as np
 import pytest
-from deckland.services.estimator.core import FirstOrderLowPass, PlatformEstimator, oscillator_transition
+from deckland.services.estimator.core import (
+    FirstOrderLowPass,
+    PlatformEstimator,
+    blend_local,
+    local_acceleration,
+    oscillator_transition,
+)
 from deckland.services.estimator.params import EstimatorParams
 from deckland.shared.messages import DECK_FORECAST_LEN, RtkSolution
 from deckland.shared.params import ParamError, load
@@ -350,6 +357,68 @@ def test_on_the_simulators_ship_in_irregular_seas(sea_state):
         print(f"sea state {sea_state}: heave sigma {sigma:.2f} m, forecast {k * 0.25:.0f} s: rms {rms_fc:.3f} m "
               f"(hold-last {rms_hold:.3f} m)")
         assert rms_fc < max_sigma * sigma and rms_fc < max_hold * rms_hold
+
+
+# ---------------------------------------------------------------- local heave kinematics (local_window_s)
+def test_local_acceleration_is_the_least_squares_line_of_the_window():
+    rates = collections.deque((T0 + 0.1 * k, 0.3 + 2.0 * 0.1 * (k - 9)) for k in range(10))
+    t_new, vd, acc = local_acceleration(rates, 0.35)  # the last 4 rates
+    assert t_new == T0 + 0.9 and vd == pytest.approx(0.3) and acc == pytest.approx(2.0)
+    noisy = collections.deque([(T0, 0.0), (T0 + 0.1, 1.0), (T0 + 0.2, 0.0), (T0 + 0.3, 1.0)])
+    assert local_acceleration(noisy, 0.3)[1:] == pytest.approx((0.8, 2.0))  # (0.8, 2.0): the least-squares line
+    assert local_acceleration(collections.deque([(T0, 0.0), (T0 + 0.1, 1.0), (T0 + 5.0, 0.0)]), 1.0) is None
+
+
+def test_blend_local_hands_over_from_the_constant_acceleration_motion():
+    fc = [1.0] * 25
+    out = blend_local(fc, -2.0, 0.5, 1.0, 0.25, 0.5)
+    assert out[0] == pytest.approx(-2.0)  # now: the estimate
+    t = 0.25
+    w = math.exp(-t / 0.5)
+    assert out[1] == pytest.approx(w * (-2.0 + 0.5 * t + 0.5 * t * t) + (1 - w) * 1.0)
+    assert out[-1] == pytest.approx(1.0, abs=1e-3)  # 6 s on: the models
+
+
+def _rate_errors(params: EstimatorParams, sea_state: int, lead_s: float = 0.3) -> tuple[float, float]:
+    """rms error of vd_mps now and of the forecast's rate ``lead_s`` ahead on the simulator's irregular sea."""
+    waves = pytest.importorskip("deckland.services.sim.waves", reason="the simulator's waves module is not there")
+    rng = np.random.default_rng(4)
+    sea = waves.Sea(rng, sea_state)
+    est = PlatformEstimator(params)
+    dt, t, next_meas = 0.02, 0.0, 0.0
+    pending: list[RtkSolution] = []
+    rows = []
+    while t < 240.0:
+        h, hr, *_ = sea.deck(t, 0.0, 0.0, 0.0, 0.0, 0.0)
+        if t >= next_meas - 1e-9:
+            next_meas += 0.1
+            pending.append(sol(T0 + t, rng.normal(0, 0.006), rng.normal(0, 0.006), -h + rng.normal(0, 0.006),
+                               vd=-hr + rng.normal(0, 0.02)))
+        while pending and pending[0].sample_time_s + 0.08 <= T0 + t + 1e-9:
+            est.update(pending.pop(0))
+        rows.append((t, -hr, est.step(T0 + t) if t > 60.0 and round(t / dt) % 5 == 0 else None))
+        t += dt
+    times, truth = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+    now_err, lead_err = [], []
+    for t, vd, m in rows:
+        if m is None:
+            continue
+        now_err.append(m.vd_mps - vd)
+        fc, st = m.forecast_down_m, m.forecast_step_s
+        k = int(round(lead_s / st - 0.5))
+        lead_err.append((fc[k + 1] - fc[k]) / st - float(np.interp(t + (k + 0.5) * st, times, truth)))
+    return float(np.sqrt(np.mean(np.square(now_err)))), float(np.sqrt(np.mean(np.square(lead_err))))
+
+
+def test_local_acceleration_predicts_the_heave_rate_better_than_the_oscillator():
+    """At a trough above the slow mean (an irregular sea) the oscillator's -w0^2 x heave has the wrong sign; the
+    measured rates' slope does not: the heave rate now and 0.25-0.5 s ahead (the controller's lead) err less."""
+    osc = _rate_errors(EstimatorParams(local_window_s=0.0), 5)
+    loc = _rate_errors(EstimatorParams(local_window_s=0.3), 5)
+    print(f"sea state 5, heave rate rms error now / 0.25-0.5 s ahead: oscillator {osc[0]:.3f} / {osc[1]:.3f} m/s, "
+          f"local {loc[0]:.3f} / {loc[1]:.3f} m/s")
+    assert loc[1] < 0.85 * osc[1]
+    assert loc[0] < 1.1 * osc[0]
 
 
 # ---------------------------------------------------------------- AR heave forecast (forecast_model "ar")

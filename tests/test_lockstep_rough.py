@@ -23,14 +23,20 @@ ACCEL_1 = {"sim": {"accel_z_mps2": 1.0}, "fsm": {"quiescent_max_heave_accel_mps2
            "controller": {"heave_lead_s": 0.6}}  # and the 0.6 s heave lead tuned for that vehicle
 ACCEL_1["fsm"].update(rough_hold_height_m=0.0, push_start_max_lean_deg=0.0,  # and rounds one to four's FINAL
                       attempt_timeout_s=120.0)  # and their patience
-ACCEL_1["controller"].update(crest_clearance_m=0.0, touchdown_closing_gain=0.0)  # and the sixth round's off
+ACCEL_1["controller"].update(crest_clearance_m=0.0, touchdown_closing_gain=0.0,  # and the sixth round's off
+                             touchdown_flare_height_m=0.0)  # and the seventh's
+ACCEL_1["estimator"] = {"local_window_s": 0.0}
 THIRD = ACCEL_1
 #: the default before the fifth round: FINAL holds 2 m over the deck whatever its heave (no rough_hold_height_m) and
 #: starts the push whatever the lean (no push_start_max_lean_deg); no crest guard, 120 s patience and an open-loop push
 #: (the sixth round's). The tests of rounds one to four fly their rules on it; the fifth round's tests fly the default
 #: against it.
 FOURTH = {"fsm": {"rough_hold_height_m": 0.0, "push_start_max_lean_deg": 0.0, "attempt_timeout_s": 120.0},
-          "controller": {"crest_clearance_m": 0.0, "touchdown_closing_gain": 0.0}}
+          "controller": {"crest_clearance_m": 0.0, "touchdown_closing_gain": 0.0, "touchdown_flare_height_m": 0.0},
+          "estimator": {"local_window_s": 0.0}}
+#: the default before the seventh round: the push at the FSM's rate to the contact (no flare) and the heave rate
+#: predicted with the oscillator's acceleration (no fit of the measured rates)
+SIXTH = {"controller": {"touchdown_flare_height_m": 0.0}, "estimator": {"local_window_s": 0.0}}
 OLD = {"estimator": {"forecast_model": "oscillator", "filter_time_constant_s": 2.63},
        "fsm": {"quiescent_window": False, "touchdown_window_go_around": False, "wind_limit_check": False,
                "mean_hold": False, "touchdown_descent_mps": 0.6, "touchdown_descent_calm_mps": 0.3,
@@ -58,9 +64,12 @@ def _fly_steered(prof: dict, *, wind: float, sea: int, seed: int):
     return fly_landing(steered_profile(prof, 180.0), wind_mps=wind, sea_state=sea, seed=seed, deck_radius_m=1.0)
 
 
-def _with(section: str, values: dict) -> dict:
-    """The default profile with ``values`` set in ``[section]``."""
+def _with(section: str, values: dict, base: dict | None = None) -> dict:
+    """The default profile with ``base``'s sections (default :data:`SIXTH`: the rounds five and six tests fly
+    their rules on the default they were tuned with) and then ``values`` set in ``[section]``."""
     prof = _profile(False)
+    for sec, kv in (SIXTH if base is None else base).items():
+        prof.setdefault(sec, {}).update(kv)
     prof.setdefault(section, {}).update(values)
     return prof
 
@@ -224,3 +233,15 @@ def test_the_closing_feedback_lands_where_the_open_loop_push_was_hit_at_a_trough
     open_loop, new = fly({"touchdown_closing_gain": 0.0}), fly({})
     assert open_loop.outcome == "hard_landing" and open_loop.touchdown_rel_vz_mps >= 1.0, open_loop
     assert new.outcome == "landed" and new.touchdown_rel_vz_mps < 0.85, new
+
+
+@pytest.mark.parametrize(("wind", "seed"), [(8.0, 1526955606), (12.0, 1530123206), (0.0, 1505134543)])
+def test_the_flare_and_the_measured_heave_acceleration_close_gently_where_the_push_closed_fast(wind, seed):
+    """The seventh round (base seed 31337, sea state 5, ship steered downwind): the push from the 1.2 m hold met a
+    trough as the deck turned up; the autopilot's ~0.9 s lag and a heave rate forecast from the oscillator's
+    acceleration (the wrong sign at a trough above the mean) closed at 0.67-0.74 m/s. With the rate tapered from 1 m
+    to 0.2 m/s relative to the deck and the acceleration fitted to the measured rates: under 0.5 m/s."""
+    sixth = _fly_steered(_with("controller", {}), wind=wind, sea=5, seed=seed)
+    new = _fly_steered(_profile(False), wind=wind, sea=5, seed=seed)
+    assert sixth.outcome == "landed" and sixth.touchdown_rel_vz_mps > 0.65, sixth
+    assert new.outcome == "landed" and new.touchdown_rel_vz_mps < 0.5, new

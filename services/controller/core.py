@@ -385,9 +385,14 @@ class Controller:
 
         # ---------------- vertical law
         if touchdown:
-            assert ref_deck is not None
-            vd = self._deck_rate(ref_deck, now) + last.descent_rate_mps
-            excess = (veh.vd - ref_deck.vd_mps) - last.descent_rate_mps  # closing faster than asked
+            assert ref_deck is not None and deck_down_raw is not None
+            rate = last.descent_rate_mps
+            if p.touchdown_flare_height_m > 0.0 and rate > p.touchdown_flare_rate_mps:
+                frac = max(deck_down_raw - veh.d, 0.0) / p.touchdown_flare_height_m
+                if frac < 1.0:
+                    rate = p.touchdown_flare_rate_mps + (rate - p.touchdown_flare_rate_mps) * frac
+            vd = self._deck_rate(ref_deck, now) + rate
+            excess = (veh.vd - ref_deck.vd_mps) - rate  # closing faster than asked
             if p.touchdown_closing_gain > 0.0 and excess > 0.0:  # (slower only delays the contact: no chase)
                 vd -= p.touchdown_closing_gain * excess
             vd = min(max(vd, vd_lo), vd_hi)

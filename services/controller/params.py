@@ -73,6 +73,15 @@ class ControllerParams(Params, kw_only=True):
                                          "than at ArduPilot's 1 m/s^2, for which 0.6 was tuned; at 0.6 (and 0.9, 0.15, "
                                          "0) its touchdowns closed faster at sea states 4-5 in the lockstep sweeps; the fsm's "
                                          "push_heave_lead_s must be the same")] = HEAVE_LEAD_S
+    touchdown_flare_height_m: Annotated[float, Float("m", 0.0, 5.0, "In the touchdown push, below this height of the "
+                                                     "vehicle above the deck the descent rate relative to it tapers "
+                                                     "(linearly in the height) to touchdown_flare_rate_mps at the deck; "
+                                                     "0: the FSM's rate to the contact. 1.0 to 0.2 m/s: contacts at "
+                                                     "sea states 4-5 at p99 0.36-0.57 m/s against 0.51-0.72 without, "
+                                                     "+0.5 s (the autopilot lags ~0.9 s: from 0.6 m the taper came "
+                                                     "too late; README, seventh round)")] = 1.0
+    touchdown_flare_rate_mps: Annotated[float, Float("m/s", 0.05, 2.0, "touchdown_flare_height_m: the descent rate "
+                                                     "relative to the deck the flare ends at")] = 0.2
     touchdown_closing_gain: Annotated[float, Float("1", 0.0, 3.0, "In the touchdown push, when the vehicle closes on the deck faster "
                                                    "than the FSM's descent rate (measured: vehicle vd - deck vd), this "
                                                    "gain times the excess comes off the command: the autopilot's "

@@ -174,6 +174,36 @@ class HeaveFrequencyEstimator:
         self._last_crossing_s = None
 
 
+def local_acceleration(rates: collections.deque[tuple[float, float]], window_s: float
+                       ) -> tuple[float, float, float] | None:
+    """The straight line through the measured (epoch, vd) of the last ``window_s``: (newest epoch, its fitted vd,
+    the slope, i.e. the heave acceleration, NED down); None with fewer than 3 rates in the span."""
+    t_new = rates[-1][0]
+    pts = [(t - t_new, v) for t, v in rates if t_new - t <= window_s + 1e-9]
+    n = len(pts)
+    if n < 3:
+        return None
+    mt = sum(t for t, _ in pts) / n
+    mv = sum(v for _, v in pts) / n
+    stt = sum((t - mt) * (t - mt) for t, _ in pts)
+    if stt <= 0.0:
+        return None
+    acc = sum((t - mt) * (v - mv) for t, v in pts) / stt
+    return t_new, mv - acc * mt, acc
+
+
+def blend_local(forecast: list[float], down_now: float, vd_now: float, acc: float, step_s: float,
+                blend_s: float) -> list[float]:
+    """``forecast`` (from now) handed over from the constant-acceleration motion from ``down_now``, ``vd_now``
+    (weight exp(-t/blend_s)) to the models."""
+    out = []
+    for k, d in enumerate(forecast):
+        t = k * step_s
+        w = math.exp(-t / blend_s)
+        out.append(w * (down_now + vd_now * t + 0.5 * acc * t * t) + (1.0 - w) * d)
+    return out
+
+
 class PlatformEstimator:
     """Deck state from the platform rover's RTK solutions. ``update(solution)`` on every solution,
     ``step(now) -> DeckState`` at the publish rate."""
@@ -196,6 +226,8 @@ class PlatformEstimator:
         self._gated_in_row = 0
         self._since_init_s = 0.0
         self._ar = self._make_ar(params)
+        self._rates: collections.deque[tuple[float, float]] = collections.deque(maxlen=64)  # (epoch, measured vd)
+        self._local: tuple[float, float, float] | None = None  # (epoch, vd, heave acceleration down) fitted
 
     @staticmethod
     def _make_ar(p: EstimatorParams) -> ArHeaveForecaster:
@@ -258,6 +290,8 @@ class PlatformEstimator:
         self._lp.reset(s.down_m)
         self._freq.reset()
         self._ar.reset()
+        self._rates.clear()
+        self._local = None
         self._gated_in_row = 0
         self._since_init_s = 0.0
         self.counters["reinit"] += 1
@@ -339,6 +373,9 @@ class PlatformEstimator:
         self._last_meas_down = s.down_m
         if p.forecast_model == "ar":
             self._ar.add(s.sample_time_s, s.down_m)
+        if p.local_window_s > 0.0 and s.has_velocity and p.use_rtk_velocity:
+            self._rates.append((s.sample_time_s, s.vd_mps))
+            self._local = local_acceleration(self._rates, p.local_window_s)
         self._t = s.sample_time_s
         self._last_fix = s.fix
         self.counters["accepted"] += 1
@@ -379,10 +416,15 @@ class PlatformEstimator:
         down_filtered = lp_y + self._lp.alpha(max(age, 0.0)) * (self._last_meas_down - lp_y)
         forecast, forecast_sigma = self._forecast(now, mean, heave, heave_rate, DECK_FORECAST_STEP_S,
                                                   DECK_FORECAST_LEN)
+        vd = -heave_rate
+        loc = self._local
+        if loc is not None and loc[0] == self._t:  # the filter's rate at the epoch, the measured slope from there
+            vd = -v2 + loc[2] * horizon
+            forecast = blend_local(forecast, mean - heave, vd, loc[2], DECK_FORECAST_STEP_S, p.local_blend_s)
         valid = age <= p.stale_after_s and fix_at_least(self._last_fix, p.min_fix)
         return DeckState(
             stamp_s=now, sample_time_s=now, valid=valid, north_m=n, east_m=e, down_m=mean - heave,
-            vn_mps=vn, ve_mps=ve, vd_mps=-heave_rate, down_filtered_m=down_filtered, mean_down_m=mean,
+            vn_mps=vn, ve_mps=ve, vd_mps=vd, down_filtered_m=down_filtered, mean_down_m=mean,
             heave_up_m=heave, heave_sigma_m=self.heave_sigma_m, heading_rad=self._heading, speed_mps=speed,
             forecast_step_s=DECK_FORECAST_STEP_S, forecast_down_m=forecast, rtk_fix=self._last_fix,
             rtk_age_s=max(age, 0.0), sd_pos_m=math.sqrt(max(0.5 * (var_n + var_e), 0.0)),

@@ -76,6 +76,18 @@ class EstimatorParams(Params, kw_only=True):
     ar_sigma_scale: Annotated[float, Float("1", 0.1, 10.0, "ar: multiplier of the forecast's standard deviation "
                                            "(forecast_sigma_m)")] = 1.0
 
+    # ---------------------------------------------------------------- local heave kinematics (the next second)
+    local_window_s: Annotated[float, Float("s", 0.0, 3.0, "The deck's heave acceleration fitted (least squares, a "
+                                           "straight line) to the measured heave rates of this last span; it "
+                                           "predicts vd_mps to now and the forecast's first second. The "
+                                           "oscillator's acceleration, -w0^2 x heave about the slow mean, has the "
+                                           "wrong sign at a trough above the mean in an irregular sea (the "
+                                           "push's hard contacts); 0: off (the oscillator's). 0.3: 3-4 rates "
+                                           "of a 10 Hz stream (0.5 and 0.8 closed faster in the lockstep "
+                                           "sweeps, README)")] = 0.3
+    local_blend_s: Annotated[float, Float("s", 0.01, 10.0, "local_window_s: the forecast hands over from the local "
+                                          "constant-acceleration motion to the models (weight exp(-t/this))")] = 0.5
+
     def __post_init__(self) -> None:
         if self.heave_period_min_s >= self.heave_period_max_s:
             raise ValueError("heave_period_min_s must be below heave_period_max_s")
