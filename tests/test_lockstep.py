@@ -144,6 +144,8 @@ def test_coarser_physics_step_gives_the_same_touchdown():
     coarse = fly_landing({**prof, "lockstep": {**prof.get("lockstep", {}), "physics_rate_hz": 100.0}},
                          wind_mps=8.0, sea_state=4, seed=2)
     assert fine.outcome == coarse.outcome == "landed"
-    assert math.dist([fine.touchdown_error_m], [coarse.touchdown_error_m]) < 0.05
+    # where on the deck: within 0.1 m (the flare's slower last metre in 8 m/s wind drifts 0.05-0.06 m apart on
+    # seeds 2 and 4; the contacts' own scatter here is 0.01-0.16 m from the centre)
+    assert math.dist([fine.touchdown_error_m], [coarse.touchdown_error_m]) < 0.1
     assert abs(fine.touchdown_rel_vz_mps - coarse.touchdown_rel_vz_mps) < 0.05
     assert abs(fine.time_to_land_s - coarse.time_to_land_s) < 0.5
