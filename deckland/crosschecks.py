@@ -16,13 +16,22 @@ from deckland.shared.params import ParamError, load
 
 
 def cross_checks(fsm: FsmParams | None, ctl: ControllerParams | None) -> list[str]:
-    """The fsm's push model takes the deck's heave rate as far ahead as the controller feeds it forward
-    (``HEAVE_LEAD_S``), when the predictive policy models the vehicle's response. One message per problem."""
-    if (fsm is None or ctl is None or fsm.permission_policy != "predictive" or not fsm.vehicle_response_model
-            or abs(fsm.push_heave_lead_s - ctl.heave_lead_s) <= 1e-9):
+    """With the predictive policy: the fsm's push model takes the deck's heave rate as far ahead as the controller
+    feeds it forward (``HEAVE_LEAD_S``, when it models the vehicle's response), and times the push with the
+    controller's flare (``FLARE_HEIGHT_M``, ``FLARE_RATE_MPS``). One message per problem."""
+    if fsm is None or ctl is None or fsm.permission_policy != "predictive":
         return []
-    return [f"[fsm] push_heave_lead_s ({fsm.push_heave_lead_s:g} s) must equal [controller] heave_lead_s "
-            f"({ctl.heave_lead_s:g} s): the push model flies the controller's lead"]
+    problems = []
+    if fsm.vehicle_response_model and abs(fsm.push_heave_lead_s - ctl.heave_lead_s) > 1e-9:
+        problems.append(f"[fsm] push_heave_lead_s ({fsm.push_heave_lead_s:g} s) must equal [controller] heave_lead_s "
+                        f"({ctl.heave_lead_s:g} s): the push model flies the controller's lead")
+    for fsm_name, ctl_name, unit in (("push_flare_height_m", "touchdown_flare_height_m", "m"),
+                                     ("push_flare_rate_mps", "touchdown_flare_rate_mps", "m/s")):
+        a, b = getattr(fsm, fsm_name), getattr(ctl, ctl_name)
+        if abs(a - b) > 1e-9:
+            problems.append(f"[fsm] {fsm_name} ({a:g} {unit}) must equal [controller] {ctl_name} ({b:g} {unit}): "
+                            "the fsm times the push with the controller's flare")
+    return problems
 
 
 def _table(section: Any, scope: str | None) -> dict[str, Any]:

@@ -239,6 +239,11 @@ def test_completion_usage():
     ("[fsm]\nvehicle_response_model = true\n[controller.hexa2]\nheave_lead_s = 0.2\n",
      "push_heave_lead_s (0.3 s) must equal [controller] heave_lead_s (0.2 s): the push model flies the "
      "controller's lead (vehicle 'hexa2')"),
+    ("[controller]\ntouchdown_flare_height_m = 0.6\n",
+     "[fsm] push_flare_height_m (1 m) must equal [controller] touchdown_flare_height_m (0.6 m): the fsm times the "
+     "push with the controller's flare"),
+    ("[fsm.hexa2]\npush_flare_rate_mps = 0.3\n",
+     "[fsm] push_flare_rate_mps (0.3 m/s) must equal [controller] touchdown_flare_rate_mps (0.2 m/s)"),
 ])
 def test_a_config_that_sets_the_heave_leads_apart_is_refused(tmp_path: Path, text: str, expect: str):
     """The fsm's push model and the controller's feed-forward use one heave lead: a config file that sets them
@@ -254,6 +259,8 @@ def test_a_config_that_sets_the_heave_leads_apart_is_refused(tmp_path: Path, tex
     "[fsm]\npush_heave_lead_s = 0.5\n",  # the model that reads it is off: nothing to agree on
     "[fsm]\nvehicle_response_model = true\npush_heave_lead_s = 0.5\n[controller]\nheave_lead_s = 0.5\n",
     "[fsm.hexa2]\nvehicle_response_model = true\npush_heave_lead_s = 0.5\n[controller.hexa2]\nheave_lead_s = 0.5\n",
+    "[fsm]\npush_flare_height_m = 0.0\n[controller]\ntouchdown_flare_height_m = 0.0\n",  # no flare, both
+    "[fsm]\npermission_policy = \"thesis\"\npush_flare_height_m = 0.0\n",  # the thesis policy times no push
 ])
 def test_configs_whose_heave_leads_agree_pass(tmp_path: Path, text: str):
     path = tmp_path / "deckland.toml"

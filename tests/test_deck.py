@@ -3,13 +3,24 @@ cylinders follow the deck, and the lockstep (``deckland envelope --deck-radius``
 
 from __future__ import annotations
 
+import math
+
 import pytest
 from deckland.groundstation.params import GroundstationParams
 from deckland.groundstation.state import Cylinders, cylinders_from
 from deckland.services.fsm.core import LandingFsm, State
 from deckland.services.fsm.params import FsmParams
 from deckland.services.sim.params import SimParams
-from deckland.shared.deck import DEFAULT_DECK, DEFAULT_RADIUS_M, RADIUS_MAX_M, RADIUS_MIN_M, Deck, within_deck
+from deckland.shared.deck import (
+    DEFAULT_DECK,
+    DEFAULT_RADIUS_M,
+    RADIUS_MAX_M,
+    RADIUS_MIN_M,
+    Deck,
+    flared_rate_mps,
+    push_time_s,
+    within_deck,
+)
 from deckland.shared.params import ParamError, definitions, load
 from test_fsm_core import Run
 
@@ -90,3 +101,20 @@ def test_envelope_deck_radius_reaches_the_fsm(monkeypatch):
     monkeypatch.setattr(lockstep.Lockstep, "run", spy)
     envelope._task((envelope.load_profile("default"), 0.0, 0, 7, 1.0, 1.0))
     assert seen == [(1.0, 1.0)]
+
+
+def test_the_flare_tapers_the_rate_and_push_time_integrates_it():
+    assert flared_rate_mps(0.4, 2.0, 1.0, 0.2) == 0.4
+    assert flared_rate_mps(0.4, 0.5, 1.0, 0.2) == pytest.approx(0.3)
+    assert flared_rate_mps(0.4, -0.1, 1.0, 0.2) == pytest.approx(0.2)
+    assert flared_rate_mps(0.15, 0.5, 1.0, 0.2) == 0.15  # slower than the flare: untouched
+    assert flared_rate_mps(0.4, 0.5, 0.0, 0.2) == 0.4  # no flare
+    assert push_time_s(2.0, 0.4, 0.0, 0.2) == pytest.approx(5.0)
+    # 1 m at 0.4, then dh/dt = -(0.2 + 0.2 h) from 1 m: ln(2) / 0.2
+    assert push_time_s(2.0, 0.4, 1.0, 0.2) == pytest.approx(2.5 + 5.0 * math.log(2.0))
+    # the integral, checked by stepping the rate law
+    h, t, dt = 0.8, 0.0, 1e-4
+    while h > 0.0:
+        h -= flared_rate_mps(0.5, h, 1.0, 0.2) * dt
+        t += dt
+    assert push_time_s(0.8, 0.5, 1.0, 0.2) == pytest.approx(t, abs=1e-3)

@@ -13,7 +13,8 @@ from deckland.shared.messages import DECK_FORECAST_LEN, DECK_FORECAST_STEP_S, De
 
 #: the push these tests were written for (before issue 13 slowed it to 0.4 m/s and widened the window's tolerance):
 #: their pushes and windows are timed on it
-PUSH_BEFORE_13 = {"touchdown_descent_mps": 0.6, "touchdown_descent_calm_mps": 0.3, "touchdown_window_tolerance": 1.3}
+PUSH_BEFORE_13 = {"touchdown_descent_mps": 0.6, "touchdown_descent_calm_mps": 0.3, "touchdown_window_tolerance": 1.3,
+                  "push_flare_height_m": 0.0, "contact_margin_s": 0.5}  # and no flare (its seventh round)
 
 
 def FsmParams(**kw: object) -> _FsmParams:  # noqa: N802 - stands in for the class
@@ -159,6 +160,28 @@ def test_predictive_refuses_a_steadily_rising_deck_and_permits_a_still_one():
     assert pol.step(deck_at(T0, lambda t: 0.0), T0)
     assert pol.contact_in_s == pytest.approx(p.decision_latency_s + 2.0 / p.touchdown_descent_mps, abs=0.1)
     assert pol.closing_mps == pytest.approx(p.touchdown_descent_mps, abs=1e-6)
+
+
+def test_the_flare_makes_the_predicted_contact_and_the_checked_window_later():
+    """The controller's flare (the same push_flare_* values) slows the last metre: on a still deck the contact the
+    permission predicts comes push_time_s later than the push's rate says, and the window the push needs runs on
+    to it (a deck that rises just after the unflared contact is refused)."""
+    p = FsmParams(vehicle_response_model=False, touchdown_descent_calm_mps=0.6, push_flare_height_m=1.0,
+                  push_flare_rate_mps=0.2)
+    pol = PredictivePermission(p)
+    assert pol.step(deck_at(T0, lambda t: 0.0), T0)
+    flared = p.decision_latency_s + 1.0 / 0.6 + math.log(0.6 / 0.2) / 0.4  # 1 m at 0.6, then the flare
+    assert pol.contact_in_s == pytest.approx(flared, abs=0.1)
+    unflared = p.decision_latency_s + 2.0 / 0.6
+    # the deck starts to rise 0.3 s after the unflared contact: inside the flared push (+ contact_margin_s)
+    rise_at = unflared + 0.3
+
+    def rising_later(t: float) -> float:
+        return -0.5 * max(t - T0 - rise_at, 0.0)
+
+    assert not pol.step(deck_at(T0, rising_later), T0) and "rise" in pol.detail
+    assert PredictivePermission(FsmParams(vehicle_response_model=False, touchdown_descent_calm_mps=0.6,
+                                          contact_margin_s=0.2)).step(deck_at(T0, rising_later), T0)
 
 
 def test_predictive_refuses_a_slow_push_that_outlasts_the_forecast():

@@ -30,6 +30,7 @@ from typing import Literal
 
 import numpy as np
 from deckland.shared.angles import wrap_pi
+from deckland.shared.deck import flared_rate_mps
 from deckland.shared.messages import AutopilotOdometry, DeckState, FsmState, RtkSolution, VelocityCommand
 from deckland.shared.rtk import fix_at_least
 
@@ -386,11 +387,8 @@ class Controller:
         # ---------------- vertical law
         if touchdown:
             assert ref_deck is not None and deck_down_raw is not None
-            rate = last.descent_rate_mps
-            if p.touchdown_flare_height_m > 0.0 and rate > p.touchdown_flare_rate_mps:
-                frac = max(deck_down_raw - veh.d, 0.0) / p.touchdown_flare_height_m
-                if frac < 1.0:
-                    rate = p.touchdown_flare_rate_mps + (rate - p.touchdown_flare_rate_mps) * frac
+            rate = flared_rate_mps(last.descent_rate_mps, deck_down_raw - veh.d, p.touchdown_flare_height_m,
+                                   p.touchdown_flare_rate_mps)
             vd = self._deck_rate(ref_deck, now) + rate
             excess = (veh.vd - ref_deck.vd_mps) - rate  # closing faster than asked
             if p.touchdown_closing_gain > 0.0 and excess > 0.0:  # (slower only delays the contact: no chase)

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from deckland.shared.deck import HEAVE_LEAD_S
+from deckland.shared.deck import FLARE_HEIGHT_M, FLARE_RATE_MPS, HEAVE_LEAD_S
 from deckland.shared.params import Bool, Choice, Float, Params
 
 
@@ -79,9 +79,11 @@ class ControllerParams(Params, kw_only=True):
                                                      "0: the FSM's rate to the contact. 1.0 to 0.2 m/s: contacts at "
                                                      "sea states 4-5 at p99 0.36-0.57 m/s against 0.51-0.72 without, "
                                                      "+0.5 s (the autopilot lags ~0.9 s: from 0.6 m the taper came "
-                                                     "too late; README, seventh round)")] = 1.0
+                                                     "too late; README, seventh round). The fsm's "
+                                                     "push_flare_height_m must be the same")] = FLARE_HEIGHT_M
     touchdown_flare_rate_mps: Annotated[float, Float("m/s", 0.05, 2.0, "touchdown_flare_height_m: the descent rate "
-                                                     "relative to the deck the flare ends at")] = 0.2
+                                                     "relative to the deck the flare ends at (the fsm's "
+                                                     "push_flare_rate_mps: the same)")] = FLARE_RATE_MPS
     touchdown_closing_gain: Annotated[float, Float("1", 0.0, 3.0, "In the touchdown push, when the vehicle closes on the deck faster "
                                                    "than the FSM's descent rate (measured: vehicle vd - deck vd), this "
                                                    "gain times the excess comes off the command: the autopilot's "

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal, TypeAlias, get_args
 
-from deckland.shared.deck import DEFAULT_RADIUS_M, HEAVE_LEAD_S, DeckRadius
+from deckland.shared.deck import DEFAULT_RADIUS_M, FLARE_HEIGHT_M, FLARE_RATE_MPS, HEAVE_LEAD_S, DeckRadius
 from deckland.shared.params import Bool, Choice, Float, Int, Params
 
 #: RTK fix names that may be required by ``min_fix``, best first
@@ -163,7 +163,12 @@ class FsmParams(Params, kw_only=True):
     decision_latency_s: Annotated[float, Float("s", 0.0, 2.0,
                                                "predictive: delay between permission and the start of the push")] = 0.2
     contact_margin_s: Annotated[float, Float("s", 0.0, 3.0,
-                                             "predictive: time after predicted contact still checked for deck rise")] = 0.5
+                                             "predictive: time after predicted contact still checked for deck rise "
+                                             "(and by the quiescent window). 0 since the push's flare is timed "
+                                             "(push_flare_height_m): the unflared timing had checked to ~0.5 s "
+                                             "before the real contact; 0.25 and 0.5 to beyond it gave up at sea "
+                                             "state 6 (1 and 4 of 120) with no softer contacts (README, seventh "
+                                             "round)")] = 0.0
     max_forecast_latency_s: Annotated[float, Float("s", 0.0, 3.0,
                                                    "predictive: forecasts older than this are refused")] = 1.0
     vehicle_max_descent_mps: Annotated[float, Float("m/s", 0.5, 5.0,
@@ -186,6 +191,12 @@ class FsmParams(Params, kw_only=True):
                                                        "gateway has read it (AutopilotParams.wpnav_accel_z_mps2)")] = True
     push_heave_lead_s: Annotated[float, Float("s", 0.0, 3.0, "predictive: how far ahead the controller takes the deck's heave rate "
                                               "during the push (its heave_lead_s: the same value)")] = HEAVE_LEAD_S
+    push_flare_height_m: Annotated[float, Float("m", 0.0, 5.0, "predictive: the push's rate tapers below this height above "
+                                                "the deck (the controller's touchdown_flare_height_m: the same "
+                                                "value); the contact it predicts and the window it checks come "
+                                                "that much later (shared/deck.py push_time_s); 0: no flare")] = FLARE_HEIGHT_M
+    push_flare_rate_mps: Annotated[float, Float("m/s", 0.05, 2.0, "predictive: the rate the flare ends at (the "
+                                                "controller's touchdown_flare_rate_mps: the same)")] = FLARE_RATE_MPS
     max_contact_in_s: Annotated[float, Float("s", 0.5, 30.0, "predictive: contact must be predicted within this time (the forecast "
                                              "is not trusted further; a calm deck is taken as still after its end)")] = 10.0
     forecast_error_growth_1ps: Annotated[float, Float("1/s", 0.0, 5.0, "predictive: the predicted closing speed gets a margin of this "

@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 from typing import Protocol
 
+from deckland.shared.deck import push_time_s
 from deckland.shared.messages import DeckState
 
 from .params import FsmParams
@@ -209,7 +210,9 @@ class PredictivePermission:
         if deck is None or not deck.valid:
             return False, "no valid deck estimate"
         t0 = max(0.0, now - deck.sample_time_s)
-        t1 = t0 + max(height_m, 0.0) / max(rate_mps, 1e-3) + self.p.contact_margin_s
+        p = self.p
+        t1 = t0 + push_time_s(height_m, max(rate_mps, 1e-3), p.push_flare_height_m, p.push_flare_rate_mps) \
+            + p.contact_margin_s
         return quiescent_window(self.p, deck, t0, t1, self.p.touchdown_window_tolerance)
 
     def mean_push(self, deck: DeckState | None, now: float, height_m: float, vehicle_vd_mps: float,
@@ -249,7 +252,7 @@ class PredictivePermission:
             if veh >= deck_down - sync:
                 if sync > 0.0:
                     close = max(p.mean_push_closing_mps, 0.05)
-                    t_c = t + sync / close
+                    t_c = t + push_time_s(sync, close, p.push_flare_height_m, p.push_flare_rate_mps)
                     self.contact_in_s, self.closing_mps = t_c - t0, close
                     ok, why = quiescent_window(p, deck, t, t_c + p.contact_margin_s, tolerance,
                                                p.mean_push_max_heave_rate_mps)
@@ -314,7 +317,7 @@ class PredictivePermission:
                                        vehicle_vd_mps, rate)
         # The forecast is linear between samples: the deck's down velocity is constant on each segment, so is the
         # vehicle's, and the gap (height above the deck) is linear: contact is solved exactly per segment.
-        gap = self.p.small_cylinder_bottom_m if hold_m is None else hold_m
+        gap = gap0 = self.p.small_cylinder_bottom_m if hold_m is None else hold_m
         k = int(t / dt)
         max_rise = 0.0
         contact_t: float | None = None
@@ -344,6 +347,9 @@ class PredictivePermission:
             self.max_rise_mps = max_rise
             self.detail = f"no contact predicted within the {horizon_s:.1f} s forecast"
             return False
+        # the flare's last metre is slower than the push's rate: the contact comes that much later
+        contact_t += (push_time_s(gap0, rate, self.p.push_flare_height_m, self.p.push_flare_rate_mps)
+                      - gap0 / rate) if rate > 0.0 else 0.0
         # keep checking the deck's rise a little after the predicted contact (timing error)
         k_end = min(n_seg, int((contact_t + self.p.contact_margin_s) / dt) + 1)
         for j in range(k + 1, k_end):
