@@ -1218,6 +1218,38 @@ def test_touchdown_goes_around_when_the_vehicle_leans_too_far(lean_deg, gone_aro
         r.until(in_state(State.LANDED), 60, "LANDED")
 
 
+def _deck_falling_from(r: Run, vd_mps: float, when) -> None:
+    """The deck estimate reports a heave rate of ``vd_mps`` (down) while ``when(run)`` holds."""
+    import msgspec
+
+    base = r.w.inputs
+
+    def inputs(commands=None):
+        inp = base(commands)
+        if when(r) and inp.deck is not None:
+            inp.deck = msgspec.structs.replace(inp.deck, vd_mps=vd_mps)
+        return inp
+
+    r.w.inputs = inputs
+
+
+@pytest.mark.parametrize("vd_mps, limit, gone_around", [(1.5, 1.0, True), (0.5, 1.0, False), (1.5, 0.0, False)])
+def test_touchdown_goes_back_to_the_hold_when_the_deck_falls_away(vd_mps, limit, gone_around):
+    """touchdown_fall_away_mps: a deck falling away faster than it (0.2 s) in TOUCHDOWN sends the vehicle back to
+    the FINAL hold with the reason (a retry), not after it; slower, or the rule off (0): it lands."""
+    r = Run(FsmParams(touchdown_fall_away_mps=limit))
+    _deck_falling_from(r, vd_mps, lambda r: r.fsm.state == State.TOUCHDOWN)
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.TOUCHDOWN), 120, "TOUCHDOWN")
+    r.run(1.0)
+    if gone_around:
+        assert r.state() == State.FINAL and r.fsm.retries == 1
+        assert "the deck falls away at 1.5 m/s > 1 m/s" in r.fsm.transitions[-1].reason
+    else:
+        r.until(in_state(State.LANDED), 60, "LANDED")
+
+
 def test_the_lean_rule_is_off_at_zero_and_for_the_thesis_policy():
     for params in (FsmParams(touchdown_max_lean_deg=0.0), FsmParams(permission_policy="thesis")):
         r = Run(params)

@@ -7,6 +7,7 @@ import math
 
 import pytest
 from deckland.services.fsm.core import WIND_LIMIT_REASON
+from deckland.services.fsm.params import FsmParams
 
 from deckland.envelope import PROFILE_DIR, load_profile
 from deckland.lockstep import ProfileError, fly_landing, validate_profile, wind_direction_deg
@@ -110,14 +111,16 @@ def test_thesis_loops_hover_descent_without_end_default_gives_up():
     assert r.outcome == "timeout" and r.retries == loops, r  # counted, but never the end of the attempt
     keep = []
     r = fly_landing(load_profile("default"), wind_mps=12.0, sea_state=0, seed=seed, timeout_s=120.0, keep=keep)
-    assert r.outcome == "aborted" and r.retries <= 3, (r, keep[0].trace.states)
-    # bounded: it gives up after 3 go-arounds, or (wind_limit_check) earlier, saying the wind is beyond its lean limit
+    most = FsmParams().max_retries
+    assert r.outcome == "aborted" and r.retries <= most, (r, keep[0].trace.states)
+    # bounded: it gives up after max_retries go-arounds, or (wind_limit_check) earlier, saying the wind is beyond
+    # its lean limit
     assert r.detail.startswith(WIND_LIMIT_REASON) or any("gave up" in why for _, _, why in keep[0].trace.states), r
     keep = []
     prof = load_profile("default")
     prof.setdefault("fsm", {})["wind_limit_check"] = False
     r = fly_landing(prof, wind_mps=12.0, sea_state=0, seed=seed, timeout_s=120.0, keep=keep)
-    assert r.outcome == "aborted" and r.retries == 3 and r.aborts == 3, (r, keep[0].trace.states)
+    assert r.outcome == "aborted" and r.retries == most and r.aborts == most, (r, keep[0].trace.states)
     assert any("gave up" in why for _, _, why in keep[0].trace.states)
 
 

@@ -23,7 +23,7 @@ ACCEL_1 = {"sim": {"accel_z_mps2": 1.0}, "fsm": {"quiescent_max_heave_accel_mps2
            "controller": {"heave_lead_s": 0.6}}  # and the 0.6 s heave lead tuned for that vehicle
 ACCEL_1["fsm"].update(rough_hold_height_m=0.0, push_start_max_lean_deg=0.0,  # and rounds one to four's FINAL
                       attempt_timeout_s=120.0, push_flare_height_m=0.0,  # and their patience, no flare
-                      contact_margin_s=0.5)
+                      contact_margin_s=0.5, max_retries=3)
 ACCEL_1["controller"].update(crest_clearance_m=0.0, touchdown_closing_gain=0.0,  # and the sixth round's off
                              touchdown_flare_height_m=0.0)  # and the seventh's
 ACCEL_1["estimator"] = {"local_window_s": 0.0}
@@ -33,14 +33,14 @@ THIRD = ACCEL_1
 #: (the sixth round's). The tests of rounds one to four fly their rules on it; the fifth round's tests fly the default
 #: against it.
 FOURTH = {"fsm": {"rough_hold_height_m": 0.0, "push_start_max_lean_deg": 0.0, "attempt_timeout_s": 120.0,
-                  "push_flare_height_m": 0.0, "contact_margin_s": 0.5},
+                  "push_flare_height_m": 0.0, "contact_margin_s": 0.5, "max_retries": 3},
           "controller": {"crest_clearance_m": 0.0, "touchdown_closing_gain": 0.0, "touchdown_flare_height_m": 0.0},
           "estimator": {"local_window_s": 0.0}}
 #: the default before the seventh round: the push at the FSM's rate to the contact (no flare, its window checked to
-#: 0.5 s after the unflared contact) and the heave rate predicted with the oscillator's acceleration (no fit of the
-#: measured rates)
+#: 0.5 s after the unflared contact), 3 go-arounds, and the heave rate predicted with the oscillator's acceleration
+#: (no fit of the measured rates)
 SIXTH = {"controller": {"touchdown_flare_height_m": 0.0}, "estimator": {"local_window_s": 0.0},
-         "fsm": {"push_flare_height_m": 0.0, "contact_margin_s": 0.5}}
+         "fsm": {"push_flare_height_m": 0.0, "contact_margin_s": 0.5, "max_retries": 3}}
 OLD = {"estimator": {"forecast_model": "oscillator", "filter_time_constant_s": 2.63},
        "fsm": {"quiescent_window": False, "touchdown_window_go_around": False, "wind_limit_check": False,
                "mean_hold": False, "touchdown_descent_mps": 0.6, "touchdown_descent_calm_mps": 0.3,

@@ -1002,7 +1002,8 @@ class LandingFsm:
             self._go(State.FAILSAFE, f"data lost before contact: {hl.why()}", now)
         elif not p.touchdown_go_around:
             pass  # the thesis's State 4: no way back (data loss above still goes around)
-        elif self._window_closed(h, rate, dt, now) or self._leaning_too_far(h, dt, now):
+        elif (self._window_closed(h, rate, dt, now) or self._leaning_too_far(h, dt, now)
+              or self._deck_falls_away(h, dt, now)):
             pass  # gone around
         elif out_s > p.small_cylinder_exit_s or (out_s > 0 and p.small_cylinder_exit_s == 0):
             self._fail(f"near the deck's edge before contact (error {g.horizontal_error_m or math.nan:.2f} m > "
@@ -1025,6 +1026,19 @@ class LandingFsm:
         if self._timer("window_closed", not ok, dt) >= 0.2:
             back = State.FINAL if p.touchdown_window_back_to == "FINAL" else State.ABORT
             self._fail(f"window closed at {h:.1f} m: {why}", now, back_to=back)
+            return True
+        return False
+
+    def _deck_falls_away(self, h: float | None, dt: float, now: float) -> bool:
+        """TOUCHDOWN (predictive policy), ``touchdown_fall_away_mps``: the deck falling away faster than that for
+        0.2 s -> back to the FINAL hold (a retry), not a chase the lagging vehicle ends at the trough."""
+        p, deck = self.p, self._deck_seen
+        if not p.touchdown_fall_away_mps or not isinstance(self.policy, PredictivePermission) or deck is None:
+            return False
+        if self._timer("falls_away", deck.vd_mps > p.touchdown_fall_away_mps, dt) >= 0.2:
+            where = f"{h:.2f} m above it" if h is not None else "near it"
+            self._fail(f"the deck falls away at {deck.vd_mps:.1f} m/s > {p.touchdown_fall_away_mps:g} m/s, "
+                       f"{where}: back to the hold, not chasing it", now, back_to=State.FINAL)
             return True
         return False
 

@@ -75,7 +75,10 @@ class FsmParams(Params, kw_only=True):
     hold_tolerance_m: Annotated[float, Float("m", 0.05, 2.0,
                                              "FINAL: |height - hold height| that counts as holding")] = 0.4
     max_retries: Annotated[int, Int("", 0, 20,
-                                    "Go-arounds (back-transitions) per land command before giving up (fix (a))")] = 3
+                                    "Go-arounds (back-transitions) per land command before giving up (fix (a)). 5: "
+                                    "in 9 m/s over the deck the lean rules' go-arounds wait for a lull; 3 gave up "
+                                    "in 2 of 600 landings at wind 12 m/s / sea state 3 after ~55 s of the 200 s "
+                                    "attempt (README, seventh round)")] = 5
     # ---------------------------------------------------------------- the 2019 behaviour (deckland profile thesis-2019)
     unbounded_retries: Annotated[bool, Bool("thesis: go-arounds never end the attempt (max_retries ignored: defect (a), "
                                             "the HOVER<->DESCENT loop)")] = False
@@ -233,6 +236,12 @@ class FsmParams(Params, kw_only=True):
                                                                           "either way")] = "FINAL"
     touchdown_commit_height_m: Annotated[float, Float("m", 0.0, 5.0, "predictive: below this height above the deck the "
                                                       "push is committed (no window go-around)")] = 0.6
+    touchdown_fall_away_mps: Annotated[float, Float("m/s", 0.0, 5.0, "predictive: in TOUCHDOWN at any height, the deck "
+                                                    "falling away faster than this (its measured heave rate, "
+                                                    "down) for 0.2 s goes back to the FINAL hold (a retry) instead "
+                                                    "of chasing it down: the vehicle, ~0.9 s late, catches a falling "
+                                                    "deck as it turns at the trough (climbing from a deck that "
+                                                    "falls away meets nothing); 0: follow it")] = 0.0
     touchdown_max_lean_deg: Annotated[float, Float("deg", 0.0, 90.0, "predictive: in TOUCHDOWN above "
                                                    "touchdown_commit_height_m a lean beyond this for 0.3 s goes back "
                                                    "to the FINAL hold (a retry): the lean plus the deck's pitch tipped "
