@@ -1185,20 +1185,57 @@ def test_wpnav_accel_z_is_not_taken_when_switched_off_and_survives_a_parameter_c
     assert r.fsm.policy.p.hover_height_m == 14.0
 
 
-def _leaning_from(r: Run, lean_deg: float, when) -> None:
-    """The vehicle's odometry leans ``lean_deg`` (roll) while ``when(run)`` holds."""
-    import msgspec
-
-    r.w.odometry = True
+def _altered_inputs(r: Run, when, alter) -> None:
+    """``alter(inputs)`` changes the fsm's inputs while ``when(run)`` holds."""
     base = r.w.inputs
 
     def inputs(commands=None):
         inp = base(commands)
         if when(r):
-            inp.odometry = msgspec.structs.replace(inp.odometry, roll_rad=math.radians(lean_deg))
+            alter(inp)
         return inp
 
     r.w.inputs = inputs
+
+
+def _leaning_from(r: Run, lean_deg: float, when) -> None:
+    """The vehicle's odometry leans ``lean_deg`` (roll) while ``when(run)`` holds."""
+    import msgspec
+
+    r.w.odometry = True
+
+    def lean(inp):
+        inp.odometry = msgspec.structs.replace(inp.odometry, roll_rad=math.radians(lean_deg))
+
+    _altered_inputs(r, when, lean)
+
+
+def _deck_falling_from(r: Run, vd_mps: float, when) -> None:
+    """The deck estimate reports a heave rate of ``vd_mps`` (down) while ``when(run)`` holds."""
+    import msgspec
+
+    def fall(inp):
+        if inp.deck is not None:
+            inp.deck = msgspec.structs.replace(inp.deck, vd_mps=vd_mps)
+
+    _altered_inputs(r, when, fall)
+
+
+def _push_goes_around_or_lands(r: Run, gone_around: bool, reason: str) -> None:
+    """Land; one second into TOUCHDOWN it is back at the FINAL hold (one retry, ``reason``), or it lands."""
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.TOUCHDOWN), 120, "TOUCHDOWN")
+    r.run(1.0)
+    if gone_around:
+        assert r.state() == State.FINAL and r.fsm.retries == 1
+        assert reason in r.fsm.transitions[-1].reason
+    else:
+        r.until(in_state(State.LANDED), 60, "LANDED")
+
+
+def _in_touchdown(r: Run) -> bool:
+    return r.fsm.state == State.TOUCHDOWN
 
 
 @pytest.mark.parametrize("lean_deg, gone_around", [(28.0, True), (20.0, False)])
@@ -1206,31 +1243,8 @@ def test_touchdown_goes_around_when_the_vehicle_leans_too_far(lean_deg, gone_aro
     """A lean beyond touchdown_max_lean_deg (26) in TOUCHDOWN above the commit height goes back to the FINAL hold
     with the reason (a retry); 20 deg lands."""
     r = Run(FsmParams())
-    _leaning_from(r, lean_deg, lambda r: r.fsm.state == State.TOUCHDOWN)
-    r.to_hover()
-    r.send("land")
-    r.until(in_state(State.TOUCHDOWN), 120, "TOUCHDOWN")
-    r.run(1.0)
-    if gone_around:
-        assert r.state() == State.FINAL and r.fsm.retries == 1
-        assert "leaning 28 deg > 26 deg" in r.fsm.transitions[-1].reason
-    else:
-        r.until(in_state(State.LANDED), 60, "LANDED")
-
-
-def _deck_falling_from(r: Run, vd_mps: float, when) -> None:
-    """The deck estimate reports a heave rate of ``vd_mps`` (down) while ``when(run)`` holds."""
-    import msgspec
-
-    base = r.w.inputs
-
-    def inputs(commands=None):
-        inp = base(commands)
-        if when(r) and inp.deck is not None:
-            inp.deck = msgspec.structs.replace(inp.deck, vd_mps=vd_mps)
-        return inp
-
-    r.w.inputs = inputs
+    _leaning_from(r, lean_deg, _in_touchdown)
+    _push_goes_around_or_lands(r, gone_around, "leaning 28 deg > 26 deg")
 
 
 @pytest.mark.parametrize("vd_mps, limit, gone_around", [(1.5, 1.0, True), (0.5, 1.0, False), (1.5, 0.0, False)])
@@ -1238,16 +1252,8 @@ def test_touchdown_goes_back_to_the_hold_when_the_deck_falls_away(vd_mps, limit,
     """touchdown_fall_away_mps: a deck falling away faster than it (0.2 s) in TOUCHDOWN sends the vehicle back to
     the FINAL hold with the reason (a retry), not after it; slower, or the rule off (0): it lands."""
     r = Run(FsmParams(touchdown_fall_away_mps=limit))
-    _deck_falling_from(r, vd_mps, lambda r: r.fsm.state == State.TOUCHDOWN)
-    r.to_hover()
-    r.send("land")
-    r.until(in_state(State.TOUCHDOWN), 120, "TOUCHDOWN")
-    r.run(1.0)
-    if gone_around:
-        assert r.state() == State.FINAL and r.fsm.retries == 1
-        assert "the deck falls away at 1.5 m/s > 1 m/s" in r.fsm.transitions[-1].reason
-    else:
-        r.until(in_state(State.LANDED), 60, "LANDED")
+    _deck_falling_from(r, vd_mps, _in_touchdown)
+    _push_goes_around_or_lands(r, gone_around, "the deck falls away at 1.5 m/s > 1 m/s")
 
 
 def test_the_lean_rule_is_off_at_zero_and_for_the_thesis_policy():
