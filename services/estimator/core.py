@@ -177,9 +177,12 @@ class HeaveFrequencyEstimator:
 def local_acceleration(rates: collections.deque[tuple[float, float]], window_s: float
                        ) -> tuple[float, float, float] | None:
     """The straight line through the measured (epoch, vd) of the last ``window_s``: (newest epoch, its fitted vd,
-    the slope, i.e. the heave acceleration, NED down); None with fewer than 3 rates in the span."""
+    the slope, i.e. the heave acceleration, NED down); None with fewer than 3 rates in the span. Rates older than
+    the span are dropped from ``rates`` (it holds only the window)."""
     t_new = rates[-1][0]
-    pts = [(t - t_new, v) for t, v in rates if t_new - t <= window_s + 1e-9]
+    while t_new - rates[0][0] > window_s + 1e-9:
+        rates.popleft()
+    pts = [(t - t_new, v) for t, v in rates]
     n = len(pts)
     if n < 3:
         return None
@@ -226,7 +229,7 @@ class PlatformEstimator:
         self._gated_in_row = 0
         self._since_init_s = 0.0
         self._ar = self._make_ar(params)
-        self._rates: collections.deque[tuple[float, float]] = collections.deque(maxlen=64)  # (epoch, measured vd)
+        self._rates: collections.deque[tuple[float, float]] = collections.deque()  # (epoch, measured vd), the window
         self._local: tuple[float, float, float] | None = None  # (epoch, vd, heave acceleration down) fitted
 
     @staticmethod
