@@ -18,10 +18,18 @@ from deckland.shared.params import ParamError, load
 def cross_checks(fsm: FsmParams | None, ctl: ControllerParams | None) -> list[str]:
     """With the predictive policy: the fsm's push model takes the deck's heave rate as far ahead as the controller
     feeds it forward (``HEAVE_LEAD_S``, when it models the vehicle's response), and times the push with the
-    controller's flare (``FLARE_HEIGHT_M``, ``FLARE_RATE_MPS``). One message per problem."""
-    if fsm is None or ctl is None or fsm.permission_policy != "predictive":
+    controller's flare (``FLARE_HEIGHT_M``, ``FLARE_RATE_MPS``). With every policy: the two measure heights above
+    the deck from the same point of the vehicle (``vehicle_height_offset_m``: the fsm's height references are flown
+    by the controller). One message per problem."""
+    if fsm is None or ctl is None:
         return []
     problems = []
+    if abs(fsm.vehicle_height_offset_m - ctl.vehicle_height_offset_m) > 1e-9:
+        problems.append(f"[fsm] vehicle_height_offset_m ({fsm.vehicle_height_offset_m:g} m) must equal [controller] "
+                        f"vehicle_height_offset_m ({ctl.vehicle_height_offset_m:g} m): the controller flies the "
+                        "fsm's heights above the deck")
+    if fsm.permission_policy != "predictive":
+        return problems
     if fsm.vehicle_response_model and abs(fsm.push_heave_lead_s - ctl.heave_lead_s) > 1e-9:
         problems.append(f"[fsm] push_heave_lead_s ({fsm.push_heave_lead_s:g} s) must equal [controller] heave_lead_s "
                         f"({ctl.heave_lead_s:g} s): the push model flies the controller's lead")

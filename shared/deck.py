@@ -43,6 +43,12 @@ HEAVE_LEAD_S = 0.3
 FLARE_HEIGHT_M = 1.0
 FLARE_RATE_MPS = 0.2
 
+#: the height of the vehicle's RTK antenna above its landing gear's feet: heights above the deck are the feet's
+#: (``FsmParams`` and ``ControllerParams.vehicle_height_offset_m``, one value, cross-checked: the controller flies
+#: the fsm's heights). The thesis's 3DR Hexa as the sim models it: the antenna at the centre of mass, 0.15 m above
+#: the feet (``SimParams.gear_height_m``); a crew sets its own vehicle's
+VEHICLE_HEIGHT_OFFSET_M = 0.15
+
 P = TypeVar("P", bound=Params)
 
 

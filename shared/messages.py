@@ -42,6 +42,7 @@ HEIGHT = (-1.0e3, 1.0e5)  #: WGS84 ellipsoidal / MSL heights, m
 LAT = (-90.0, 90.0)
 LON = (-180.0, 180.0)
 VEL = (-1.0e3, 1.0e3)  #: velocity components, m/s
+ACCEL = (-1.0e2, 1.0e2)  #: acceleration components, m/s^2
 SPEED = (0.0, 1.0e3)
 ANGLE = (-2.0 * math.pi, 2.0 * math.pi)  #: headings and Euler angles, either convention (-pi..pi or 0..2pi)
 TILT = (0.0, math.pi)
@@ -361,6 +362,8 @@ class VelocityCommand(Message, kw_only=True):
     ve_mps: Annotated[float, M("Velocity east, NED", "m/s", VEL)]
     vd_mps: Annotated[float, M("Velocity down, NED (positive = descend)", "m/s", VEL)]
     yaw_rad: Annotated[float, M("Heading to hold, NED, 0 = north", "rad", ANGLE)]
+    ad_mps2: Annotated[float, M("Acceleration down fed forward with the velocity, NED (the deck's heave "
+                                "acceleration; 0: none)", "m/s^2", ACCEL)] = 0.0
     err_north_m: Annotated[float, M("Deck centre minus vehicle, north, NED", "m", POS)] = 0.0
     err_east_m: Annotated[float, M("Deck centre minus vehicle, east, NED", "m", POS)] = 0.0
     horizontal_error_m: Annotated[float, M("Horizontal distance vehicle - deck centre", "m", DIST)] = 0.0

@@ -244,6 +244,9 @@ def test_completion_usage():
      "push with the controller's flare"),
     ("[fsm.hexa2]\npush_flare_rate_mps = 0.3\n",
      "[fsm] push_flare_rate_mps (0.3 m/s) must equal [controller] touchdown_flare_rate_mps (0.2 m/s)"),
+    ("[fsm]\npermission_policy = \"thesis\"\npush_flare_height_m = 0.0\nvehicle_height_offset_m = 0.3\n",
+     "[fsm] vehicle_height_offset_m (0.3 m) must equal [controller] vehicle_height_offset_m (0.15 m): the "
+     "controller flies the fsm's heights above the deck"),
 ])
 def test_a_config_that_sets_the_heave_leads_apart_is_refused(tmp_path: Path, text: str, expect: str):
     """The fsm's push model and the controller's feed-forward use one heave lead: a config file that sets them
@@ -261,6 +264,7 @@ def test_a_config_that_sets_the_heave_leads_apart_is_refused(tmp_path: Path, tex
     "[fsm.hexa2]\nvehicle_response_model = true\npush_heave_lead_s = 0.5\n[controller.hexa2]\nheave_lead_s = 0.5\n",
     "[fsm]\npush_flare_height_m = 0.0\n[controller]\ntouchdown_flare_height_m = 0.0\n",  # no flare, both
     "[fsm]\npermission_policy = \"thesis\"\npush_flare_height_m = 0.0\n",  # the thesis policy times no push
+    "[fsm]\nvehicle_height_offset_m = 0.0\n[controller]\nvehicle_height_offset_m = 0.0\n",  # heights at the antenna
 ])
 def test_configs_whose_heave_leads_agree_pass(tmp_path: Path, text: str):
     path = tmp_path / "deckland.toml"

@@ -11,8 +11,16 @@ import math
 
 import numpy as np
 import pytest
-from deckland.services.controller.core import Controller, ControllerInputs, HorizontalPid, forecast_rate
+from deckland.services.controller.core import (
+    Controller,
+    ControllerInputs,
+    HorizontalPid,
+    forecast_accel,
+    forecast_rate,
+)
 from deckland.services.controller.params import ControllerParams
+from deckland.services.sim.params import SimParams
+from deckland.shared.deck import VEHICLE_HEIGHT_OFFSET_M
 from deckland.shared.messages import AutopilotOdometry, DeckState, FsmState, RtkSolution
 from deckland.shared.params import ParamError, load, update
 
@@ -39,6 +47,11 @@ class GuidedPlant:
         acc[2] = min(max(acc[2], -self.a_v), self.a_v)
         self.vel = self.vel + acc * self.dt
         self.pos = self.pos + self.vel * self.dt
+
+
+#: the test plants fly a point at the RTK position: no antenna offset above the feet (the default's 0.15 m is the
+#: sim's hexa; test_heights_above_the_deck_are_the_feet_s checks it)
+AT_FEET = {"vehicle_height_offset_m": 0.0}
 
 
 def fsm(now, **kw) -> FsmState:
@@ -106,7 +119,7 @@ def still_deck(n=0.0, e=0.0, d=0.0):
 
 def test_default_gains_step_response_on_guided_plant():
     # 5 m north + 3 m climb (deck at 0, vehicle at 10 m -> hold 13 m)
-    _, log = fly(ControllerParams(), still_deck(5.0, 0.0, 0.0), fsm_kw=dict(height_ref_m=13.0))
+    _, log = fly(load(ControllerParams, AT_FEET), still_deck(5.0, 0.0, 0.0), fsm_kw=dict(height_ref_m=13.0))
     t, n, z = log[:, 0], log[:, 1], log[:, 3]
     assert (n.max() - 5.0) / 5.0 < 0.08, "horizontal overshoot"
     assert ((-13.0) - z.min()) / 3.0 < 0.10, "altitude overshoot"
@@ -117,7 +130,7 @@ def test_default_gains_step_response_on_guided_plant():
 
 def test_default_gains_stay_damped_with_more_lag_than_nominal():
     # 0.6 s delay + 0.7 s lag (a slower vehicle than nominal) must not oscillate
-    _, log = fly(ControllerParams(), still_deck(2.0, 0.0, 0.0), fsm_kw=dict(height_ref_m=11.0),
+    _, log = fly(load(ControllerParams, AT_FEET), still_deck(2.0, 0.0, 0.0), fsm_kw=dict(height_ref_m=11.0),
                  plant_kw=dict(delay=0.6, tau=0.7))
     late = log[log[:, 0] > 25.0]
     assert np.ptp(late[:, 1]) < 0.05 and np.ptp(late[:, 3]) < 0.05
@@ -137,7 +150,7 @@ def test_anti_windup_bounds_the_integral_while_saturated_and_recovers():
         return ((-40.0) - log[:, 3].min()), np.array(integrals), log
 
     # integral zone off: the back-calculation alone must do it
-    p = load(ControllerParams, {**THESIS_SIM, "max_integral_alt_mps": 5.0, "integral_zone_alt_m": 1000.0})
+    p = load(ControllerParams, {**AT_FEET, **THESIS_SIM, "max_integral_alt_mps": 5.0, "integral_zone_alt_m": 1000.0})
     ovs_aw, ints, log = overshoot(p)
     sat = ints[:, 2] <= -p.max_ascent_mps + 1e-9
     assert sat.sum() > 50, "the climb should saturate the ascent limit"
@@ -153,12 +166,12 @@ def test_anti_windup_bounds_the_integral_while_saturated_and_recovers():
     assert ovs_none > ovs_aw + 1.0
     assert abs(log[-1, 3] + 40.0) < 0.05  # recovered to the reference
     # the defaults on the same climb
-    ovs_def, _, _ = overshoot(ControllerParams())
+    ovs_def, _, _ = overshoot(load(ControllerParams, AT_FEET))
     assert ovs_def < 0.5
 
 
 def test_horizontal_integral_accumulates_and_is_clamped():
-    p = load(ControllerParams, {"ki_horizontal": 0.1, "max_integral_horizontal_mps": 1.5,
+    p = load(ControllerParams, {**AT_FEET, "ki_horizontal": 0.1, "max_integral_horizontal_mps": 1.5,
                                 "integral_zone_horizontal_m": 1000.0})
     pid = HorizontalPid()
     err = np.array([1.0, -2.0])
@@ -182,7 +195,7 @@ def test_target_velocity_feedforward_gives_zero_steady_tracking_error():
     def moving(t):
         return (vel[0] * t, vel[1] * t, 0.0, vel[0], vel[1], 0.0)
 
-    p = load(ControllerParams, {"ki_horizontal": 0.0})
+    p = load(ControllerParams, {**AT_FEET, "ki_horizontal": 0.0})
     _, log = fly(p, moving, duration_s=40.0, start=(0.0, 0.0, -10.0))
     late = log[log[:, 0] > 25.0]
     err = np.hypot(late[:, 4] - late[:, 1], late[:, 5] - late[:, 2])
@@ -202,7 +215,7 @@ def test_heave_lead_from_the_forecast_tracks_the_raw_deck():
 
     errs = {}
     for lead in (0.0, 0.6):
-        _, log = fly(load(ControllerParams, {"heave_lead_s": lead}), heaving, fsm_kw=dict(height_ref_m=3.0),
+        _, log = fly(load(ControllerParams, {**AT_FEET, "heave_lead_s": lead}), heaving, fsm_kw=dict(height_ref_m=3.0),
                      start=(0.0, 0.0, -3.0), duration_s=50.0)
         late = log[log[:, 0] > 20.0]
         errs[lead] = float(np.sqrt(np.mean((late[:, 3] - (late[:, 6] - 3.0)) ** 2)))
@@ -218,6 +231,33 @@ def test_forecast_rate_interpolation():
     assert forecast_rate(deck(T0), 0.5) is None
 
 
+def test_forecast_accel_is_the_second_difference_nearest_the_time():
+    d = deck(T0, fc=[0.0, 0.25, 0.75, 1.25, 1.5])  # 0.25 s steps: +4, 0, -4 m/s^2 centred at 0.25, 0.5, 0.75 s
+    assert forecast_accel(d, 0.3) == pytest.approx(4.0)
+    assert forecast_accel(d, 0.5) == pytest.approx(0.0)
+    assert forecast_accel(d, 0.8) == pytest.approx(-4.0)
+    assert forecast_accel(d, 9.0) == pytest.approx(-4.0) and forecast_accel(d, 0.0) == pytest.approx(4.0)
+    assert forecast_accel(deck(T0, fc=[0.0, 1.0]), 0.3) == 0.0  # too short a forecast: none
+
+
+def test_heave_acceleration_is_fed_forward_over_the_raw_deck_only():
+    """``heave_accel_feedforward`` times the forecast's acceleration ``heave_lead_s`` ahead, limited, goes out with
+    the velocity where the deck's heave rate is fed forward (raw deck); none over the filtered deck, none when the
+    gain is 0 (the thesis), none pushing the command past a velocity limit."""
+    fc = [0.0, 0.25, 0.75, 1.25, 1.5]
+    kw = dict(height_ref_m=10.0, use_filtered_deck=False)
+    on = load(ControllerParams, {**AT_FEET, "heave_accel_feedforward": 0.5, "max_accel_feedforward_mps2": 1.5,
+                                 "heave_lead_s": 0.3})
+    _, c = _one_step(on, veh=(0.0, 0.0, -10.0), dk=deck(T0, fc=fc), **kw)
+    assert c.ad_mps2 == pytest.approx(0.5 * 4.0 * 0.75)  # 2.0 limited to 1.5
+    _, c = _one_step(on, veh=(0.0, 0.0, -10.0), dk=deck(T0, fc=fc), **dict(kw, use_filtered_deck=True))
+    assert c.ad_mps2 == 0.0
+    _, c = _one_step(load(ControllerParams, AT_FEET), veh=(0.0, 0.0, -10.0), dk=deck(T0, fc=fc), **kw)
+    assert c.ad_mps2 == 0.0
+    _, c = _one_step(on, veh=(0.0, 0.0, -60.0), dk=deck(T0, fc=fc), height_ref_m=2.0)  # descending at its limit
+    assert c.vd_mps == pytest.approx(on.max_descent_mps) and c.ad_mps2 == 0.0
+
+
 # ------------------------------------------------------------------ saturation and errors
 
 
@@ -229,7 +269,7 @@ def _one_step(params, now=T0, veh=(0.0, 0.0, -10.0), vvel=(0.0, 0.0, 0.0), dk=No
 
 
 def test_saturation_limits_and_error_fields():
-    p = ControllerParams()
+    p = load(ControllerParams, AT_FEET)
     _, c = _one_step(p, veh=(-300.0, 400.0, -10.0), dk=deck(T0, d=0.0), height_ref_m=60.0)  # far and 50 m low
     assert math.hypot(c.vn_mps, c.ve_mps) == pytest.approx(p.max_horizontal_mps)
     assert c.vn_mps / c.ve_mps == pytest.approx(300.0 / -400.0)  # direction kept
@@ -242,8 +282,21 @@ def test_saturation_limits_and_error_fields():
     assert c.engaged and c.vehicle_source == "rtk"
 
 
+def test_heights_above_the_deck_are_the_feet_s():
+    """``vehicle_height_offset_m`` (default: the sim's hexa, its antenna 0.15 m above its feet): the controller's
+    heights above the deck, and so the fsm's height references it flies, are the feet's."""
+    p = ControllerParams()
+    assert p.vehicle_height_offset_m == VEHICLE_HEIGHT_OFFSET_M == SimParams().gear_height_m == 0.15
+    _, c = _one_step(p, veh=(0.0, 0.0, -10.0), dk=deck(T0, d=0.0), height_ref_m=10.0)
+    assert c.height_above_deck_m == pytest.approx(10.0 - 0.15)
+    _, at_antenna = _one_step(load(ControllerParams, AT_FEET), veh=(0.0, 0.0, -10.0), dk=deck(T0, d=0.0),
+                              height_ref_m=10.0)
+    assert at_antenna.height_above_deck_m == pytest.approx(10.0)
+    assert c.vd_mps < at_antenna.vd_mps  # 0.15 m low for a 10 m reference at the feet: climb
+
+
 def test_filtered_or_raw_deck_reference():
-    p = load(ControllerParams, {"kd_alt": 0.0, "ki_alt": 0.0, "heave_lead_s": 0.0})
+    p = load(ControllerParams, {**AT_FEET, "kd_alt": 0.0, "ki_alt": 0.0, "heave_lead_s": 0.0})
     dk = deck(T0, d=-1.0, filt=0.0, vd=0.5)
     _, c = _one_step(p, veh=(0.0, 0.0, -10.0), dk=dk, height_ref_m=10.0, use_filtered_deck=True)
     assert c.vd_mps == pytest.approx(0.0)  # filtered deck 0 - 10 = -10: on the reference, no heave feedforward
@@ -260,7 +313,7 @@ def _run_inputs(ctl, seq):
 
 
 def test_stale_fsm_holds_height_above_deck_and_never_descends():
-    p = ControllerParams()
+    p = load(ControllerParams, AT_FEET)
     ctl = Controller(p)
     veh, vvel = (0.0, 0.0, -6.0), (0.0, 0.0, 0.5)
     f = fsm(T0, state="DESCENT", height_ref_m=2.0, descent_rate_mps=1.0)  # would descend fast
@@ -285,7 +338,7 @@ def test_stale_fsm_holds_height_above_deck_and_never_descends():
 
 
 def test_fsm_going_silent_is_the_same_as_stale():
-    ctl = Controller(ControllerParams())
+    ctl = Controller(load(ControllerParams, AT_FEET))
     veh = (0.0, 0.0, -6.0)
     ctl.step(ControllerInputs(fsm=fsm(T0, height_ref_m=2.0, descent_rate_mps=1.0), deck=deck(T0),
                               rtk=rtk(T0, veh, (0, 0, 0)), odometry=odo(T0, veh, (0, 0, 0))), T0)
@@ -297,7 +350,7 @@ def test_fsm_going_silent_is_the_same_as_stale():
 
 @pytest.mark.parametrize("how", ["stale", "invalid", "missing"])
 def test_lost_deck_holds_altitude_follows_last_velocity_never_descends(how):
-    p = ControllerParams()
+    p = load(ControllerParams, AT_FEET)
     ctl = Controller(p)
     veh, vvel = [0.0, 0.0, -8.0], [2.0, 0.0, 0.3]
     dk0 = deck(T0, n=1.0, vn=2.0, d=0.0)
@@ -322,7 +375,7 @@ def test_lost_deck_holds_altitude_follows_last_velocity_never_descends(how):
 
 
 def test_no_vehicle_position_gives_zero_velocity():
-    ctl = Controller(ControllerParams())
+    ctl = Controller(load(ControllerParams, AT_FEET))
     now = T0
     old = T0 - 5.0
     c = ctl.step(ControllerInputs(fsm=fsm(now), deck=deck(now), rtk=rtk(old, (0, 0, -5), (0, 0, 0)),
@@ -333,7 +386,7 @@ def test_no_vehicle_position_gives_zero_velocity():
 
 
 def test_not_engaged_or_no_fsm_publishes_disengaged_zeros():
-    ctl = Controller(ControllerParams())
+    ctl = Controller(load(ControllerParams, AT_FEET))
     inp = dict(deck=deck(T0, n=10.0), rtk=rtk(T0, (0, 0, -5), (0, 0, 0)), odometry=odo(T0, (0, 0, -5), (0, 0, 0)))
     c = ctl.step(ControllerInputs(fsm=None, **inp), T0)
     assert not c.engaged and (c.vn_mps, c.ve_mps, c.vd_mps) == (0.0, 0.0, 0.0)
@@ -347,7 +400,7 @@ def test_not_engaged_or_no_fsm_publishes_disengaged_zeros():
 
 
 def test_offset_estimated_while_both_fresh_and_used_when_rtk_is_stale():
-    p = ControllerParams()
+    p = load(ControllerParams, AT_FEET)
     offset = np.array([12.0, -7.0, 3.0])  # RTK NED - autopilot local NED
     ctl = Controller(p)
     pos, vel = np.array([0.0, 0.0, -10.0]), np.array([1.0, 0.5, -0.2])
@@ -370,7 +423,7 @@ def test_offset_estimated_while_both_fresh_and_used_when_rtk_is_stale():
 
 
 def test_float_vehicle_fix_falls_back_to_odometry():
-    ctl = Controller(ControllerParams())
+    ctl = Controller(load(ControllerParams, AT_FEET))
     pos, vel, off = (0.0, 0.0, -5.0), (0.0, 0.0, 0.0), (1.0, 1.0, 0.0)
     ctl.step(ControllerInputs(fsm=fsm(T0), deck=deck(T0), rtk=rtk(T0, pos, vel), odometry=odo(T0, pos, vel, off)), T0)
     now = T0 + 0.1
@@ -383,7 +436,7 @@ def test_float_vehicle_fix_falls_back_to_odometry():
 
 
 def test_touchdown_descends_relative_to_the_deck_and_tracks():
-    p = load(ControllerParams, {"heave_lead_s": 0.0, "touchdown_closing_gain": 0.0})
+    p = load(ControllerParams, {**AT_FEET, "heave_lead_s": 0.0, "touchdown_closing_gain": 0.0})
     _, c = _one_step(p, veh=(0.0, 0.0, -1.0), dk=deck(T0, n=0.5, vn=3.0, d=0.0, vd=-0.6), touchdown=True,
                      descent_rate_mps=0.5, height_ref_m=0.0, state="TOUCHDOWN")
     assert c.vd_mps == pytest.approx(-0.6 + 0.5)  # deck rising at 0.6 m/s: vehicle still closes at 0.5 m/s
@@ -394,7 +447,7 @@ def test_touchdown_feeds_the_measured_closing_speed_back():
     """Commanded 0.5 m/s relative; the vehicle descends at 0.2 while the deck rises at 0.6 (closing 0.8 m/s, too
     fast): the gain times the 0.3 m/s excess comes off the command. Closing too slowly changes nothing: chasing a
     falling deck in strong wind leans the vehicle over (less thrust, the same drag), 35 deg at contact at wind 12."""
-    p = load(ControllerParams, {"heave_lead_s": 0.0, "touchdown_closing_gain": 1.0})
+    p = load(ControllerParams, {**AT_FEET, "heave_lead_s": 0.0, "touchdown_closing_gain": 1.0})
     kw = dict(touchdown=True, descent_rate_mps=0.5, height_ref_m=0.0, state="TOUCHDOWN")
     _, c = _one_step(p, veh=(0.0, 0.0, -1.0), vvel=(0.0, 0.0, 0.2), dk=deck(T0, d=0.0, vd=-0.6), **kw)
     assert c.vd_mps == pytest.approx(-0.6 + 0.5 + 1.0 * (0.5 - 0.8))
@@ -405,14 +458,14 @@ def test_touchdown_feeds_the_measured_closing_speed_back():
 def test_touchdown_flare_tapers_the_rate_near_the_deck():
     """Above the flare height the FSM's rate; below it the rate relative to the deck tapers linearly in the height to
     the flare rate at the deck (the autopilot lags ~0.9 s: the taper must begin before the last half metre)."""
-    p = load(ControllerParams, {"heave_lead_s": 0.0, "touchdown_closing_gain": 0.0, "touchdown_flare_height_m": 1.0,
+    p = load(ControllerParams, {**AT_FEET, "heave_lead_s": 0.0, "touchdown_closing_gain": 0.0, "touchdown_flare_height_m": 1.0,
                                 "touchdown_flare_rate_mps": 0.2})
     kw = dict(touchdown=True, descent_rate_mps=0.4, height_ref_m=0.0, state="TOUCHDOWN")
     dk = deck(T0, d=0.0, vd=0.1)
     for height, rate in ((2.0, 0.4), (1.0, 0.4), (0.5, 0.3), (0.0, 0.2)):
         _, c = _one_step(p, veh=(0.0, 0.0, -height), dk=dk, **kw)
         assert c.vd_mps == pytest.approx(0.1 + rate), height
-    off = load(ControllerParams, {"heave_lead_s": 0.0, "touchdown_closing_gain": 0.0, "touchdown_flare_height_m": 0.0})
+    off = load(ControllerParams, {**AT_FEET, "heave_lead_s": 0.0, "touchdown_closing_gain": 0.0, "touchdown_flare_height_m": 0.0})
     _, c = _one_step(off, veh=(0.0, 0.0, -0.2), dk=dk, **kw)
     assert c.vd_mps == pytest.approx(0.1 + 0.4)  # no flare: the FSM's rate to the contact
     slow = dict(kw, descent_rate_mps=0.15)
@@ -422,7 +475,7 @@ def test_touchdown_flare_tapers_the_rate_near_the_deck():
 
 def test_touchdown_flare_feedback_aims_at_the_flared_rate():
     """The closing feedback compares the measured closing speed with the flared rate, not the FSM's."""
-    p = load(ControllerParams, {"heave_lead_s": 0.0, "touchdown_closing_gain": 1.0, "touchdown_flare_height_m": 1.0,
+    p = load(ControllerParams, {**AT_FEET, "heave_lead_s": 0.0, "touchdown_closing_gain": 1.0, "touchdown_flare_height_m": 1.0,
                                 "touchdown_flare_rate_mps": 0.2})
     kw = dict(touchdown=True, descent_rate_mps=0.4, height_ref_m=0.0, state="TOUCHDOWN")
     _, c = _one_step(p, veh=(0.0, 0.0, -0.5), vvel=(0.0, 0.0, 0.5), dk=deck(T0, d=0.0, vd=0.0), **kw)
@@ -437,9 +490,9 @@ def test_yaw_modes():
                                          rtk=rtk(now, veh, (0, 0, 0)), odometry=odo(now, veh, (0, 0, 0), yaw=yaw)),
                         now).yaw_rad
 
-    assert step(Controller(load(ControllerParams, {"yaw_fixed_deg": 90.0})), T0, 0.3) == pytest.approx(math.pi / 2)
-    assert step(Controller(load(ControllerParams, {"yaw_mode": "ship"})), T0, 0.3) == pytest.approx(1.0)
-    ctl = Controller(load(ControllerParams, {"yaw_mode": "hold"}))
+    assert step(Controller(load(ControllerParams, {**AT_FEET, "yaw_fixed_deg": 90.0})), T0, 0.3) == pytest.approx(math.pi / 2)
+    assert step(Controller(load(ControllerParams, {**AT_FEET, "yaw_mode": "ship"})), T0, 0.3) == pytest.approx(1.0)
+    ctl = Controller(load(ControllerParams, {**AT_FEET, "yaw_mode": "hold"}))
     step(ctl, T0, 0.1, engaged=False)
     assert step(ctl, T0 + 0.04, 0.7) == pytest.approx(0.7)  # heading at engagement
     assert step(ctl, T0 + 0.08, -2.0) == pytest.approx(0.7)  # held
@@ -447,7 +500,7 @@ def test_yaw_modes():
 
 def test_params_refuse_bad_values():
     with pytest.raises(ParamError) as ei:
-        load(ControllerParams, {"kp_alt": -1.0, "yaw_mode": "spin"})
+        load(ControllerParams, {**AT_FEET, "kp_alt": -1.0, "yaw_mode": "spin"})
     assert set(ei.value.errors) == {"kp_alt", "yaw_mode"}
 
 
@@ -467,7 +520,7 @@ def _deck_loop(sea_state: int, heave_lead_s: float, touchdown_at_s: float | None
     sea = waves.Sea(rng, sea_state)
     ship = ship_mod.Ship(rng, 0.0, 0.0, 0.0, 4.0, route="turning", turn_period_s=40.0)
     est = PlatformEstimator(EstimatorParams())
-    ctl = Controller(load(ControllerParams, {"heave_lead_s": heave_lead_s, "touchdown_closing_gain": closing_gain}))
+    ctl = Controller(load(ControllerParams, {**AT_FEET, "heave_lead_s": heave_lead_s, "touchdown_closing_gain": closing_gain}))
     pl = GuidedPlant(pos=(0.0, 0.0, -2.0), a_v=accel_z_mps2)
     t, next_meas, next_ctl, cmd = 0.0, 0.0, 0.0, np.zeros(3)
     hold_err, closing = [], None
@@ -541,7 +594,7 @@ def test_closing_feedback_takes_the_fastest_contacts_down():
 
 
 def test_engaged_without_any_deck_holds_position_and_altitude():
-    ctl = Controller(ControllerParams())
+    ctl = Controller(load(ControllerParams, AT_FEET))
     pos, vel = [0.0, 0.0, -7.0], [0.0, 0.0, 0.0]
     c = None
     for k in range(50):  # the vehicle drifts east at 0.5 m/s (wind): the controller pushes back, never descends
@@ -554,7 +607,7 @@ def test_engaged_without_any_deck_holds_position_and_altitude():
 
 
 def test_east_gains_default_to_the_horizontal_ones_and_can_differ():
-    p = load(ControllerParams, {"ki_horizontal": 0.0, "max_accel_horizontal_mps2": 0.0})
+    p = load(ControllerParams, {**AT_FEET, "ki_horizontal": 0.0, "max_accel_horizontal_mps2": 0.0})
     _, c = _one_step(p, veh=(-1.0, -1.0, -10.0))
     assert c.vn_mps == pytest.approx(p.kp_horizontal) and c.ve_mps == pytest.approx(p.kp_horizontal)
     _, c = _one_step(update(p, {"kp_east": 0.3}), veh=(-1.0, -1.0, -10.0))
@@ -594,13 +647,13 @@ def test_crest_down_is_the_highest_raw_deck_over_the_horizon():
 def test_crest_guard_lifts_the_filtered_reference_over_a_predicted_crest():
     """4 m over the filtered deck, a crest 3 m above the mean predicted 1 s ahead: the reference rises to 2 m over
     the crest (climb, no descent feedforward); off (0), or tracking the raw deck, the reference stays."""
-    p = load(ControllerParams, {"kd_alt": 0.0, "ki_alt": 0.0, "max_accel_alt_mps2": 0.0})
+    p = load(ControllerParams, {**AT_FEET, "kd_alt": 0.0, "ki_alt": 0.0, "max_accel_alt_mps2": 0.0})
     dk = deck(T0, d=-1.0, filt=0.0, fc=[-1.0, -1.5, -2.0, -2.5, -3.0, -2.5])
     ctl, c = _one_step(p, veh=(0.0, 0.0, -4.0), dk=dk, height_ref_m=4.0, use_filtered_deck=True,
                        descent_rate_mps=1.0)
     assert c.vd_mps == pytest.approx(p.kp_alt * (-5.0 - -4.0))  # reference -3 - 2 = -5: climb, ff 1 m/s dropped
     assert ctl.mode == "hold: crest guard"
-    off = load(ControllerParams, {"kd_alt": 0.0, "ki_alt": 0.0, "max_accel_alt_mps2": 0.0, "crest_clearance_m": 0.0})
+    off = load(ControllerParams, {**AT_FEET, "kd_alt": 0.0, "ki_alt": 0.0, "max_accel_alt_mps2": 0.0, "crest_clearance_m": 0.0})
     _, c = _one_step(off, veh=(0.0, 0.0, -4.0), dk=dk, height_ref_m=4.0, use_filtered_deck=True,
                      descent_rate_mps=1.0)
     assert c.vd_mps == pytest.approx(1.0)  # on the reference, descending as the fsm asks
@@ -638,6 +691,6 @@ def _descend_over_heave(params: ControllerParams, amplitude_m: float, period_s: 
 def test_crest_guard_keeps_a_sea_state_6_crest_off_the_vehicle():
     """A 4.5 m heave at 9 s (up to 3.1 m/s, sea state 6's largest): over the mean at 4.3 m the crests reach the
     vehicle; with the guard (2 m, 2 s ahead) it climbs over each crest in time and keeps clear."""
-    off = load(ControllerParams, {"crest_clearance_m": 0.0})
+    off = load(ControllerParams, {**AT_FEET, "crest_clearance_m": 0.0})
     assert _descend_over_heave(off, 4.5, 9.0) < 0.0  # the deck passes through the vehicle's height
-    assert _descend_over_heave(ControllerParams(), 4.5, 9.0) > 1.0  # 1.39 m measured
+    assert _descend_over_heave(load(ControllerParams, AT_FEET), 4.5, 9.0) > 1.0  # 1.39 m measured

@@ -25,11 +25,14 @@ DT = 0.05
 
 
 class World:
-    """Deck + vehicle + autopilot, in NED about the RTK origin. The deck's mean down is ``deck_mean_down``."""
+    """Deck + vehicle + autopilot, in NED about the RTK origin. The deck's mean down is ``deck_mean_down``. The vehicle
+    is its feet (``veh_down``); its RTK antenna and the autopilot's position are ``antenna_m`` above them (Run: the
+    fsm's ``vehicle_height_offset_m``, so the fsm's heights are the feet's)."""
 
     def __init__(self, heave_amp_m: float = 0.0, heave_period_s: float = 8.0, error_m: float = 0.0,
-                 t0: float = 1_000_000.0, tau_s: float = 0.4) -> None:
+                 t0: float = 1_000_000.0, tau_s: float = 0.4, antenna_m: float = 0.0) -> None:
         self.t = t0
+        self.antenna_m = antenna_m
         self.amp, self.w = heave_amp_m, 2 * math.pi / heave_period_s
         self.deck_mean_down = -5.0  # the deck is 5 m above the origin
         self.error_m = error_m  # the vehicle sits this far north of the deck centre (controller error)
@@ -78,7 +81,7 @@ class World:
                          forecast_down_m=fc, rtk_fix="fix", rtk_age_s=0.1)
         veh = RtkSolution(stamp_s=t, sample_time_s=t, rover="hexa1", fix=self.fix, quality=1, num_sats=14,
                           lat_deg=63.0, lon_deg=10.0, height_m=50.0, north_m=self.error_m, east_m=0.0,
-                          down_m=self.veh_down, has_velocity=True, vd_mps=self.veh_vd, sd_north_m=0.01,
+                          down_m=self.veh_down - self.antenna_m, has_velocity=True, vd_mps=self.veh_vd, sd_north_m=0.01,
                           sd_east_m=0.01, sd_down_m=0.02, age_s=0.5, ratio=10.0, source_format="llh")
         st = AutopilotStatus(stamp_s=t, sample_time_s=t, connected=True, mode=self.mode, custom_mode=4,
                              armed=self.armed, system_status=4,
@@ -90,7 +93,8 @@ class World:
             st = self._status
         results, self.results = self.results, []
         odo = AutopilotOdometry(stamp_s=t, sample_time_s=t, time_boot_s=t - 999_000.0, north_m=self.error_m,
-                                east_m=0.0, down_m=self.veh_down - 3.0, vn_mps=0.0, ve_mps=0.0, vd_mps=self.veh_vd,
+                                east_m=0.0, down_m=self.veh_down - self.antenna_m - 3.0, vn_mps=0.0, ve_mps=0.0,
+                                vd_mps=self.veh_vd,
                                 roll_rad=0.0, pitch_rad=0.0, yaw_rad=0.0) if self.odometry else None
         return FsmInputs(deck=deck, deck_recv_s=t if self.deck_ok else t - 100, vehicle=veh,
                          odometry=odo, odometry_recv_s=t,
@@ -166,7 +170,7 @@ class Run:
     def __init__(self, params: FsmParams | None = None, **world) -> None:
         self.p = params or FsmParams()
         self.fsm = LandingFsm(self.p)
-        self.w = World(**world)
+        self.w = World(**{"antenna_m": self.p.vehicle_height_offset_m, **world})
         self.msgs = []
         self.results: list[CommandResult] = []
         self.queue: list[OperatorCommand] = []

@@ -246,6 +246,30 @@ def test_forwarded_velocity_is_clamped():
     assert h.core.counters["setpoints_clamped"] == 2
 
 
+def test_acceleration_goes_with_the_velocity_in_the_velaccel_mask_limited():
+    """A VelocityCommand with ad_mps2 is sent with the acceleration ignore bits cleared (2055 with the heading,
+    3079 without: ArduCopter's velocity + acceleration target) and afz limited to max_accel_feedforward_mps2;
+    without one, the velocity masks as before."""
+    h = Harness()
+    h.connect()
+    h.command_velocity(VelocityCommand(stamp_s=0.0, sample_time_s=0.0, engaged=True, vn_mps=0.0, ve_mps=0.0,
+                                       vd_mps=0.3, yaw_rad=0.1, ad_mps2=1.2))
+    sp = setpoints([h.step()])[0]
+    assert sp.type_mask == 2055 and sp.ad_mps2 == pytest.approx(1.2)
+    h.command_velocity(VelocityCommand(stamp_s=h.t, sample_time_s=h.t, engaged=True, vn_mps=0.0, ve_mps=0.0,
+                                       vd_mps=0.3, yaw_rad=0.1, ad_mps2=-7.0))
+    sp = setpoints([h.step()])[0]
+    assert sp.ad_mps2 == pytest.approx(-2.5) and h.core.counters["setpoints_clamped"] == 1
+    h.command_velocity(vel(0.0, 0.0, 0.3, t=h.t))
+    sp = setpoints([h.step()])[0]
+    assert sp.type_mask == 2503 and sp.ad_mps2 == 0.0
+    h2 = Harness(yaw_control="none")
+    h2.connect()
+    h2.command_velocity(VelocityCommand(stamp_s=0.0, sample_time_s=0.0, engaged=True, vn_mps=0.0, ve_mps=0.0,
+                                        vd_mps=0.3, yaw_rad=0.1, ad_mps2=0.5))
+    assert setpoints([h2.step()])[0].type_mask == 3079
+
+
 def test_clamp_function_limits():
     p = GatewayParams()
     assert clamp_velocity(3.0, 4.0, 1.0, p) == (3.0, 4.0, 1.0, False)
@@ -619,3 +643,17 @@ def test_force_disarm_on_the_ground_from_anyone():
     h = _flying(0.1, landed_state=1)
     out = h.step(commands=[cmd("force_disarm", "g")])
     assert commands_sent([out], 400)
+
+
+def test_a_setpoint_with_acceleration_goes_out_as_mavlink_bytes_with_afz():
+    """The wire form: SET_POSITION_TARGET_LOCAL_NED with type_mask 2055 and the acceleration in afz (afx, afy 0),
+    packed and parsed back by pymavlink."""
+    from deckland.services.gateway import mavcodec
+    from deckland.services.gateway.core import SendSetpoint
+
+    mav = mavcodec.new_mavlink(255, 190)
+    msg = mavcodec.encode(SendSetpoint(1, 1, 0.5, -0.2, 0.3, 0.1, 2055, ad_mps2=0.8), 1234)
+    back = mavcodec.new_mavlink(1, 1).parse_char(msg.pack(mav))
+    assert back.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and back.type_mask == 2055
+    assert (back.vx, back.vy, back.vz) == pytest.approx((0.5, -0.2, 0.3))
+    assert (back.afx, back.afy, back.afz) == pytest.approx((0.0, 0.0, 0.8))

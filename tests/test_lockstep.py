@@ -49,6 +49,7 @@ def test_shipped_profiles_validate():
     ({"controller": {"heave_lead_s": 0.6}, "fsm": {"vehicle_response_model": True}},
      ["[fsm] push_heave_lead_s (0.3 s)", "[controller] heave_lead_s (0.6 s)"]),
     ({"fsm": {"push_heave_lead_s": 0.0, "vehicle_response_model": True}}, ["push_heave_lead_s (0 s) must equal"]),
+    ({"controller": {"vehicle_height_offset_m": 0.0}}, ["[fsm] vehicle_height_offset_m (0.15 m) must equal"]),
 ])
 def test_bad_profiles_are_refused_with_a_message(profile, words):
     with pytest.raises(ProfileError) as exc:

@@ -18,6 +18,24 @@ from deckland.services.fsm.core import WIND_LIMIT_REASON
 from deckland.envelope import load_profile
 from deckland.lockstep import fly_landing
 
+#: the default before the eighth round: heights above the deck at the antenna (0.15 m above the feet; the contact
+#: rule's 0.2 m, the 1.2 m hold and the 0.6 m commit height counted that in), velocity setpoints without the deck's
+#: heave acceleration, the closing feedback at 1.0. Every earlier round's base below pins these too where it does not
+#: set them itself (its rules were tuned without them)
+SEVENTH = {"fsm": {"vehicle_height_offset_m": 0.0, "landed_height_m": 0.2, "rough_hold_height_m": 1.2,
+                   "touchdown_commit_height_m": 0.6},
+           "controller": {"vehicle_height_offset_m": 0.0, "heave_accel_feedforward": 0.0,
+                          "touchdown_closing_gain": 1.0}}
+
+
+def _and_seventh(base: dict) -> dict:
+    for sec, kv in SEVENTH.items():
+        table = base.setdefault(sec, {})
+        for k, v in kv.items():
+            table.setdefault(k, v)
+    return base
+
+
 #: ArduPilot's default WPNAV_ACCEL_Z (1 m/s^2), the quiescent window's 1 m/s^2: the vehicle of rounds one to three
 ACCEL_1 = {"sim": {"accel_z_mps2": 1.0}, "fsm": {"quiescent_max_heave_accel_mps2": 1.0, "push_heave_lead_s": 0.6},
            "controller": {"heave_lead_s": 0.6}}  # and the 0.6 s heave lead tuned for that vehicle
@@ -27,7 +45,7 @@ ACCEL_1["fsm"].update(rough_hold_height_m=0.0, push_start_max_lean_deg=0.0,  # a
 ACCEL_1["controller"].update(crest_clearance_m=0.0, touchdown_closing_gain=0.0,  # and the sixth round's off
                              touchdown_flare_height_m=0.0)  # and the seventh's
 ACCEL_1["estimator"] = {"local_window_s": 0.0}
-THIRD = ACCEL_1
+THIRD = _and_seventh(ACCEL_1)
 #: the default before the fifth round: FINAL holds 2 m over the deck whatever its heave (no rough_hold_height_m) and
 #: starts the push whatever the lean (no push_start_max_lean_deg); no crest guard, 120 s patience and an open-loop push
 #: (the sixth round's). The tests of rounds one to four fly their rules on it; the fifth round's tests fly the default
@@ -36,11 +54,12 @@ FOURTH = {"fsm": {"rough_hold_height_m": 0.0, "push_start_max_lean_deg": 0.0, "a
                   "push_flare_height_m": 0.0, "contact_margin_s": 0.5, "max_retries": 3},
           "controller": {"crest_clearance_m": 0.0, "touchdown_closing_gain": 0.0, "touchdown_flare_height_m": 0.0},
           "estimator": {"local_window_s": 0.0}}
+_and_seventh(FOURTH)
 #: the default before the seventh round: the push at the FSM's rate to the contact (no flare, its window checked to
 #: 0.5 s after the unflared contact), 3 go-arounds, and the heave rate predicted with the oscillator's acceleration
 #: (no fit of the measured rates)
-SIXTH = {"controller": {"touchdown_flare_height_m": 0.0}, "estimator": {"local_window_s": 0.0},
-         "fsm": {"push_flare_height_m": 0.0, "contact_margin_s": 0.5, "max_retries": 3}}
+SIXTH = _and_seventh({"controller": {"touchdown_flare_height_m": 0.0}, "estimator": {"local_window_s": 0.0},
+                      "fsm": {"push_flare_height_m": 0.0, "contact_margin_s": 0.5, "max_retries": 3}})
 OLD = {"estimator": {"forecast_model": "oscillator", "filter_time_constant_s": 2.63},
        "fsm": {"quiescent_window": False, "touchdown_window_go_around": False, "wind_limit_check": False,
                "mean_hold": False, "touchdown_descent_mps": 0.6, "touchdown_descent_calm_mps": 0.3,
@@ -246,6 +265,21 @@ def test_the_flare_and_the_measured_heave_acceleration_close_gently_where_the_pu
     acceleration (the wrong sign at a trough above the mean) closed at 0.67-0.74 m/s. With the rate tapered from 1 m
     to 0.2 m/s relative to the deck and the acceleration fitted to the measured rates: under 0.5 m/s."""
     sixth = _fly_steered(_with("controller", {}), wind=wind, sea=5, seed=seed)
-    new = _fly_steered(_profile(False), wind=wind, sea=5, seed=seed)
+    new = _fly_steered(_with("controller", {}, base=SEVENTH), wind=wind, sea=5, seed=seed)
     assert sixth.outcome == "landed" and sixth.touchdown_rel_vz_mps > 0.65, sixth
     assert new.outcome == "landed" and new.touchdown_rel_vz_mps < 0.5, new
+
+
+@pytest.mark.parametrize(("sea", "wind", "seed", "seventh_above", "new_below"), [
+    (5, 12.0, 1893587798, 0.65, 0.4), (5, 12.0, 350052808, 0.55, 0.4), (5, 0.0, 588323816, 0.53, 0.4),
+    (6, 8.0, 287000871, 0.7, 0.6)])
+def test_the_deck_s_acceleration_fed_forward_closes_gently_where_the_lagging_vehicle_closed_fast(
+        sea, wind, seed, seventh_above, new_below):
+    """The eighth round (tuning seeds 55555 at sea state 5, 66666 at 6; ship steered downwind): the vehicle, fed the
+    deck's heave rate alone, followed a turning deck ~0.9 s late (ArduCopter's shaper) and closed at 0.54-0.75 m/s.
+    With the deck's heave acceleration fed forward (ArduCopter's velocity + acceleration target), heights at the
+    feet (the antenna is 0.15 m above them) and the closing feedback at 1.5, the same landings close gently."""
+    seventh = _fly_steered(_with("controller", {}, base=SEVENTH), wind=wind, sea=sea, seed=seed)
+    new = _fly_steered(_profile(False), wind=wind, sea=sea, seed=seed)
+    assert seventh.outcome == "landed" and seventh.touchdown_rel_vz_mps > seventh_above, seventh
+    assert new.outcome == "landed" and new.touchdown_rel_vz_mps < new_below, new

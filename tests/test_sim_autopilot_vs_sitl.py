@@ -476,3 +476,43 @@ def test_land_from_15_m_and_rtl():
     _fly(w, 60.0)
     s = w.snapshot()
     assert math.hypot(s.ap_north_m, s.ap_east_m) < 0.5 and not w.autopilot.armed and w.on_deck
+
+
+def _fly_heave(w: World, seconds: float, amp_mps: float, period_s: float, mask: int) -> float:
+    """Command a sinusoidal climb/descent rate at 25 Hz (the controller's rate), with its acceleration in afz
+    (used only if the mask says so); returns the rms error of the vehicle's vd against the command."""
+    errs = []
+    om = 2.0 * math.pi / period_s
+    for k in range(int(round(seconds / 0.01))):
+        t = k * 0.01
+        if k % 4 == 0:
+            w.autopilot.set_position_target_local_ned(1, mask, 0, 0, 0, 0.0, 0.0, amp_mps * math.sin(om * t),
+                                                      0.0, 0.0, amp_mps * om * math.cos(om * t), 0.0, 0.0)
+        w.step(0.01)
+        if t > period_s:  # after the first period
+            errs.append(w.body.vd - amp_mps * math.sin(om * (t + 0.01)))
+    return float(np.sqrt(np.mean(np.square(errs))))
+
+
+def test_velocity_with_acceleration_follows_a_heave_with_less_lag():
+    """type_mask 2055 (velocity + acceleration + yaw, ArduCopter's velaccel): the acceleration is fed forward
+    through the shaper, so a heaving rate (1 m/s, 6 s period) is followed closer than with velocity alone (2503)."""
+    alone = _fly_heave(_flying_world(alt=20.0), 18.0, 1.0, 6.0, mask=2503)
+    with_acc = _fly_heave(_flying_world(alt=20.0), 18.0, 1.0, 6.0, mask=2055)
+    assert with_acc < 0.6 * alone, (alone, with_acc)
+
+
+def test_acceleration_moves_the_target_velocity_on_until_guid_timeout():
+    """update_vel_accel: between setpoints the target velocity moves on with the acceleration; GUID_TIMEOUT
+    zeroes both (the vehicle stops instead of accelerating on)."""
+    w = _flying_world(alt=20.0, guided_timeout_s=1.0)
+    w.autopilot.set_position_target_local_ned(1, 2055, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0)
+    for _ in range(90):
+        w.step(0.01)
+    assert 0.25 < w.body.vd < 0.5  # ~0.45 m/s target after 0.9 s at 0.5 m/s^2, the vehicle lags it
+    for _ in range(300):
+        w.step(0.01)
+    assert abs(w.body.vd) < 0.1 and w.autopilot.accepted_setpoints >= 1
+    n0 = w.autopilot.ignored_setpoints
+    w.autopilot.set_position_target_local_ned(1, 2055, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, math.nan, 0.0, 0.0)
+    assert w.autopilot.ignored_setpoints == n0 + 1  # a non-finite acceleration: ignored

@@ -138,6 +138,17 @@ def forecast_rate(deck: DeckState, at_s: float) -> float | None:
     return rate
 
 
+def forecast_accel(deck: DeckState, at_s: float) -> float:
+    """The deck's down acceleration ``at_s`` after ``deck.sample_time_s``: the forecast's second difference centred
+    nearest that time (0 without a usable forecast)."""
+    fc, step = deck.forecast_down_m, deck.forecast_step_s
+    if len(fc) < 3 or step <= 0.0:
+        return 0.0
+    k = min(max(round(at_s / step) - 1, 0), len(fc) - 3)
+    acc: float = (fc[k + 2] - 2.0 * fc[k + 1] + fc[k]) / (step * step)
+    return acc
+
+
 def crest_down(deck: DeckState, age_s: float, horizon_s: float, down_now: float) -> float:
     """The highest (least down, NED) the raw deck is predicted to be from ``age_s`` to ``age_s + horizon_s`` after
     ``deck.sample_time_s``: the forecast's samples over that span and ``down_now``, the current estimate."""
@@ -235,13 +246,14 @@ class Controller:
             else:
                 vn = ve = vd = 0.0
             lag = min(max(now - rtk.sample_time_s, 0.0), p.rtk_timeout_s)
-            return _Vehicle(rtk.north_m + vn * lag, rtk.east_m + ve * lag, rtk.down_m + vd * lag, vn, ve, vd, "rtk")
+            return _Vehicle(rtk.north_m + vn * lag, rtk.east_m + ve * lag,
+                            rtk.down_m + vd * lag + p.vehicle_height_offset_m, vn, ve, vd, "rtk")
         off = self.offset_ned
         if odo_ok and odo is not None and off is not None:
             lag = min(max(now - odo.sample_time_s, 0.0), p.odometry_timeout_s)
             vn, ve, vd = odo.vn_mps, odo.ve_mps, odo.vd_mps
             return _Vehicle(odo.north_m + off[0] + vn * lag, odo.east_m + off[1] + ve * lag,
-                            odo.down_m + off[2] + vd * lag, vn, ve, vd, "autopilot")
+                            odo.down_m + off[2] + vd * lag + p.vehicle_height_offset_m, vn, ve, vd, "autopilot")
         return None
 
     # ------------------------------------------------------------------ helpers
@@ -265,6 +277,15 @@ class Controller:
                 return r
         vd: float = deck.vd_mps
         return vd
+
+    def _deck_accel(self, deck: DeckState, now: float) -> float:
+        """Deck heave acceleration to feed forward with the heave rate (``heave_accel_feedforward`` times the
+        forecast's, ``heave_lead_s`` ahead, limited)."""
+        p = self.params
+        if p.heave_accel_feedforward <= 0.0:
+            return 0.0
+        a = p.heave_accel_feedforward * forecast_accel(deck, max(now - deck.sample_time_s, 0.0) + p.heave_lead_s)
+        return min(max(a, -p.max_accel_feedforward_mps2), p.max_accel_feedforward_mps2)
 
     def _idle(self, now: float, inp: ControllerInputs, mode: str, engaged: bool, source: VehicleSource = "none") -> VelocityCommand:
         self.mode = mode
@@ -341,6 +362,7 @@ class Controller:
 
         # ---------------- vertical reference
         touchdown = False
+        deck_accel = 0.0
         if self._deck_hold_down is not None:
             z_ref, ff_z = self._deck_hold_down, 0.0
             vd_hi = min(vd_hi, 0.0)  # never descend without the deck
@@ -351,7 +373,9 @@ class Controller:
             assert ref_deck is not None and deck_down_raw is not None
             use_filtered = last.use_filtered_deck
             deck_ref = ref_deck.down_filtered_m if use_filtered else deck_down_raw
-            deck_rate = self._deck_rate(ref_deck, now) if (not use_filtered and p.deck_vd_feedforward) else 0.0
+            raw_ff = not use_filtered and p.deck_vd_feedforward
+            deck_rate = self._deck_rate(ref_deck, now) if raw_ff else 0.0
+            deck_accel = self._deck_accel(ref_deck, now) if raw_ff and fsm_fresh else 0.0
             if fsm_fresh:
                 self._fsm_hold_height = None
                 height_ref, rate = last.height_ref_m, last.descent_rate_mps
@@ -385,6 +409,7 @@ class Controller:
         v_n, v_e = saturate_horizontal(v_n, v_e, p.max_horizontal_mps)
 
         # ---------------- vertical law
+        safe_lo, safe_hi = vd_lo, vd_hi  # the limits (and the never-descend holds), before the approach shaping
         if touchdown:
             assert ref_deck is not None and deck_down_raw is not None
             rate = flared_rate_mps(last.descent_rate_mps, deck_down_raw - veh.d, p.touchdown_flare_height_m,
@@ -406,9 +431,11 @@ class Controller:
             vd, _ = self.alt.step(p, err_z, ff_z - veh.vd, ff_z, dt, vd_lo, vd_hi)
             self.mode = "track" if not flags else "hold: " + ", ".join(flags)
 
+        if (deck_accel > 0.0 and vd >= safe_hi) or (deck_accel < 0.0 and vd <= safe_lo):
+            deck_accel = 0.0  # the autopilot moves its target on with the acceleration: not past a limit
         hab = (deck_down_raw - veh.d) if deck_down_raw is not None else 0.0
         return VelocityCommand(
             stamp_s=now, sample_time_s=now, engaged=True, vn_mps=v_n, ve_mps=v_e,
-            vd_mps=float(vd), yaw_rad=self._yaw(inp), err_north_m=err_n, err_east_m=err_e,
+            vd_mps=float(vd), yaw_rad=self._yaw(inp), ad_mps2=deck_accel, err_north_m=err_n, err_east_m=err_e,
             horizontal_error_m=err_h, height_above_deck_m=hab,
             height_ref_m=float(height_ref), vehicle_source=veh.source)

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from deckland.shared.deck import FLARE_HEIGHT_M, FLARE_RATE_MPS, HEAVE_LEAD_S
+from deckland.shared.deck import FLARE_HEIGHT_M, FLARE_RATE_MPS, HEAVE_LEAD_S, VEHICLE_HEIGHT_OFFSET_M
 from deckland.shared.params import Bool, Choice, Float, Params
 
 
@@ -73,6 +73,22 @@ class ControllerParams(Params, kw_only=True):
                                          "than at ArduPilot's 1 m/s^2, for which 0.6 was tuned; at 0.6 (and 0.9, 0.15, "
                                          "0) its touchdowns closed faster at sea states 4-5 in the lockstep sweeps; the fsm's "
                                          "push_heave_lead_s must be the same")] = HEAVE_LEAD_S
+    vehicle_height_offset_m: Annotated[float, Float("m", -2.0, 2.0, "Height of the vehicle's RTK position above its "
+                                                    "landing gear's feet: heights above the deck are the feet's "
+                                                    "(0.15 m on the sim's hexa; 0: the antenna's, as the thesis). "
+                                                    "The fsm's vehicle_height_offset_m must be the same")] = VEHICLE_HEIGHT_OFFSET_M
+    heave_accel_feedforward: Annotated[float, Float("1", 0.0, 2.0, "Where the deck's heave rate is fed forward, also "
+                                                    "send this times the deck's heave acceleration (the forecast's "
+                                                    "curvature heave_lead_s ahead) with the velocity "
+                                                    "(VelocityCommand.ad_mps2, ArduCopter's velocity + acceleration "
+                                                    "target): the autopilot then follows a changing heave rate "
+                                                    "without its shaper's lag; 0: velocity only, as the thesis. "
+                                                    "0.3: the forecast's curvature is half noise (rms error 0.5 of "
+                                                    "1.0 m/s^2 at sea state 5); 0.7 and 1.0 closed faster at sea "
+                                                    "state 5 (README, eighth round)")] = 0.3
+    max_accel_feedforward_mps2: Annotated[float, Float("m/s^2", 0.0, 10.0, "Limit of that acceleration (at 2.5 a "
+                                                       "saturated forecast acceleration drove a descent to a 1.2 m/s "
+                                                       "contact)")] = 1.0
     touchdown_flare_height_m: Annotated[float, Float("m", 0.0, 5.0, "In the touchdown push, below this height of the "
                                                      "vehicle above the deck the descent rate relative to it tapers "
                                                      "(linearly in the height) to touchdown_flare_rate_mps at the deck; "
@@ -92,7 +108,9 @@ class ControllerParams(Params, kw_only=True):
                                                    "falling deck in 9 m/s over it leaned the vehicle to 35 deg at "
                                                    "contact. 0: open loop, the deck's rate plus the descent rate, as "
                                                    "the thesis; 1: p99 closing at sea states 5-6 0.68-0.96 m/s against "
-                                                   "0.86-1.13 open loop (lockstep sweeps, tuning seed 66666)")] = 1.0
+                                                   "0.86-1.13 open loop (lockstep sweeps, tuning seed 66666); 1.5 "
+                                                   "with heave_accel_feedforward: sea state 5 p99 0.42 against "
+                                                   "0.48 at 1.0 (tuning seed 55555, README eighth round)")] = 1.5
     crest_clearance_m: Annotated[float, Float("m", 0.0, 10.0, "While tracking the wave-filtered deck (DESCENT, a mean hold, "
                                               "the stale-FSM hold over it), keep at least this far above the raw deck's "
                                               "highest point predicted within crest_horizon_s: at sea state 6 a crest "

@@ -13,7 +13,14 @@ from __future__ import annotations
 
 from typing import Annotated, Literal, TypeAlias, get_args
 
-from deckland.shared.deck import DEFAULT_RADIUS_M, FLARE_HEIGHT_M, FLARE_RATE_MPS, HEAVE_LEAD_S, DeckRadius
+from deckland.shared.deck import (
+    DEFAULT_RADIUS_M,
+    FLARE_HEIGHT_M,
+    FLARE_RATE_MPS,
+    HEAVE_LEAD_S,
+    VEHICLE_HEIGHT_OFFSET_M,
+    DeckRadius,
+)
 from deckland.shared.params import Bool, Choice, Float, Int, Params
 
 #: RTK fix names that may be required by ``min_fix``, best first
@@ -140,14 +147,17 @@ class FsmParams(Params, kw_only=True):
     takeoff_alt_m: Annotated[float, Float("m", 1.0, 50.0, "Autopilot takeoff altitude above home")] = 5.0
     takeoff_handover_m: Annotated[float, Float("m", 0.5, 50.0,
                                                "TAKEOFF -> HOVER once this high above the deck")] = 3.0
-    landed_height_m: Annotated[float, Float("m", 0.0, 2.0, "Contact: measured height above the deck below this (the antenna's "
-                                                           "height when resting, 0.15 m on the sim's hexa, plus a few cm) ...")] = 0.2
+    landed_height_m: Annotated[float, Float("m", 0.0, 2.0, "Contact: measured height above the deck below this (the feet's "
+                                                           "height when resting, 0 with vehicle_height_offset_m set, "
+                                                           "plus a few cm) ...")] = 0.05
     landed_speed_mps: Annotated[float, Float("m/s", 0.0, 2.0,
                                              "... with |closing speed| below this ...")] = 0.25
     landed_confirm_s: Annotated[float, Float("s", 0.0, 10.0,
                                              "... for this long (or the autopilot reports on_ground)")] = 0.5
-    vehicle_height_offset_m: Annotated[float, Float("m", -2.0, 2.0, "Height of the vehicle's RTK position above its landing gear, "
-                                                                    "subtracted from the measured height above the deck")] = 0.0
+    vehicle_height_offset_m: Annotated[float, Float("m", -2.0, 2.0, "Height of the vehicle's RTK position above its landing gear's "
+                                                                    "feet, subtracted from the measured height above the deck "
+                                                                    "(0.15 m on the sim's hexa; 0: heights at the antenna, as "
+                                                                    "the thesis; the controller's must be the same)")] = VEHICLE_HEIGHT_OFFSET_M
 
     # ---------------------------------------------------------------- land permission
     permission_policy: Annotated[Literal["predictive", "thesis"],
@@ -235,7 +245,8 @@ class FsmParams(Params, kw_only=True):
                                                                           "or ABORT (climb to the hover height); a retry "
                                                                           "either way")] = "FINAL"
     touchdown_commit_height_m: Annotated[float, Float("m", 0.0, 5.0, "predictive: below this height above the deck the "
-                                                      "push is committed (no window go-around)")] = 0.6
+                                                      "push is committed (no window go-around); 0.45 at the feet "
+                                                      "is the 0.6 at the antenna tuned before vehicle_height_offset_m")] = 0.45
     touchdown_fall_away_mps: Annotated[float, Float("m/s", 0.0, 5.0, "predictive: in TOUCHDOWN at any height, the deck "
                                                     "falling away faster than this (its measured heave rate, "
                                                     "down) for 0.2 s goes back to the FINAL hold (a retry) instead "
@@ -277,8 +288,9 @@ class FsmParams(Params, kw_only=True):
                                                 "rough_heave_sigma_m; interpolated from small_cylinder_bottom_m above "
                                                 "calm_heave_sigma_m): a shorter push the forecast can time (1.2: "
                                                 "3 s from the hold at 0.4 m/s, where the 5 s push from 2 m met "
-                                                "surges the forecast missed at sea states 5-6); 0: always "
-                                                "small_cylinder_bottom_m")] = 1.2
+                                                "surges the forecast missed at sea states 5-6; 1.05 at the feet, "
+                                                "the 1.2 at the antenna tuned before vehicle_height_offset_m); 0: "
+                                                "always small_cylinder_bottom_m")] = 1.05
 
     # ---------------------------------------------------------------- rough seas: a hold decoupled from the heave
     mean_hold: Annotated[bool, Bool("predictive: FINAL over a rough deck (heave sigma >= mean_hold_sigma_m) holds a fixed "

@@ -54,6 +54,8 @@ TYPE_MASK_VELOCITY = 3527
 TYPE_MASK_VELOCITY_YAW = 2503
 #: velocity + yaw rate: position, acceleration and yaw ignored
 TYPE_MASK_VELOCITY_YAW_RATE = 1479
+#: the acceleration ignore bits: clear them to fly an acceleration with the velocity (ArduCopter's velaccel)
+TYPE_MASK_ACCEL_IGNORE = 64 | 128 | 256
 
 # MAV_LANDED_STATE -> deckland LandedState
 LANDED_STATES = {0: "undefined", 1: "on_ground", 2: "in_air", 3: "takeoff", 4: "landing"}

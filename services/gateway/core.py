@@ -155,6 +155,7 @@ class SendSetpoint:
     yaw_rad: float
     type_mask: int
     hold: bool = False  # a zero-velocity hold, not a forwarded controller command
+    ad_mps2: float = 0.0  # acceleration down fed forward (type_mask without the acceleration ignore bits)
 
 
 MavOut = SendHeartbeat | SendCommandLong | SendSetpoint | SendParamRequestRead
@@ -703,8 +704,9 @@ class GatewayCore:
             return False, "controller disengaged", True
         return True, "", True
 
-    def _type_mask(self) -> int:
-        return ap.TYPE_MASK_VELOCITY_YAW if self.p.yaw_control == "heading" else ap.TYPE_MASK_VELOCITY
+    def _type_mask(self, with_accel: bool = False) -> int:
+        mask = ap.TYPE_MASK_VELOCITY_YAW if self.p.yaw_control == "heading" else ap.TYPE_MASK_VELOCITY
+        return mask & ~ap.TYPE_MASK_ACCEL_IGNORE if with_accel else mask
 
     def _forward(self, inp: Inputs, now: float, out: Outputs) -> None:
         ok, reason, guided_armed = self._decide(inp, now)
@@ -718,10 +720,12 @@ class GatewayCore:
             assert v is not None and self.ap is not None
             if inp.velocity_count != self._last_sp_count or now >= self._next_sp_s:
                 vn, ve, vd, clamped = clamp_velocity(v.vn_mps, v.ve_mps, v.vd_mps, self.p)
-                if clamped:
+                lim = self.p.max_accel_feedforward_mps2
+                ad = min(max(v.ad_mps2, -lim), lim)
+                if clamped or ad != v.ad_mps2:
                     self.counters["setpoints_clamped"] += 1
                 out.mavlink.append(SendSetpoint(self.ap.sysid, self.ap.compid, vn, ve, vd, wrap_pi(v.yaw_rad),
-                                                self._type_mask()))
+                                                self._type_mask(ad != 0.0), ad_mps2=ad))
                 self.counters["setpoints_sent"] += 1
                 self._schedule_setpoint(now, period, inp.velocity_count != self._last_sp_count)
                 self._last_sp_count = inp.velocity_count

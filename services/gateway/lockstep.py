@@ -99,7 +99,7 @@ class LockstepGateway:
                 self._pending.extend(self._execute(m))
             elif isinstance(m, SendSetpoint):
                 self.autopilot.set_position_target_local_ned(ap.MAV_FRAME_LOCAL_NED, m.type_mask, 0.0, 0.0, 0.0,
-                                                             m.vn_mps, m.ve_mps, m.vd_mps, 0.0, 0.0, 0.0,
+                                                             m.vn_mps, m.ve_mps, m.vd_mps, 0.0, 0.0, m.ad_mps2,
                                                              m.yaw_rad, 0.0)
                 self.setpoints_applied += 1
             elif isinstance(m, SendParamRequestRead):

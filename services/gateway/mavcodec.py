@@ -135,7 +135,7 @@ def encode(out: MavOut, time_boot_ms: int) -> Any:
     if isinstance(out, SendSetpoint):
         return mavlink2.MAVLink_set_position_target_local_ned_message(
             time_boot_ms & 0xFFFFFFFF, out.target_system, out.target_component, ap.MAV_FRAME_LOCAL_NED,
-            out.type_mask, 0.0, 0.0, 0.0, out.vn_mps, out.ve_mps, out.vd_mps, 0.0, 0.0, 0.0, out.yaw_rad, 0.0)
+            out.type_mask, 0.0, 0.0, 0.0, out.vn_mps, out.ve_mps, out.vd_mps, 0.0, 0.0, out.ad_mps2, out.yaw_rad, 0.0)
     if isinstance(out, SendParamRequestRead):
         return mavlink2.MAVLink_param_request_read_message(out.target_system, out.target_component,
                                                            out.name.encode(), -1)

@@ -28,6 +28,10 @@ class GatewayParams(Params, kw_only=True):
                                                  "Climb rate limit of forwarded setpoints (up = -vd)")] = 4.0
     max_descent_speed_mps: Annotated[float, Float("m/s", 0.0, 10.0,
                                                   "Descent rate limit of forwarded setpoints (vd)")] = 2.5
+    max_accel_feedforward_mps2: Annotated[float, Float("m/s^2", 0.0, 10.0,
+                                                       "Limit of the vertical acceleration forwarded with a setpoint "
+                                                       "(VelocityCommand.ad_mps2; sent with type_mask 2055 / 3079, "
+                                                       "ArduCopter's velocity + acceleration; 0: never forwarded)")] = 2.5
     # --- when the controller's commands stop: climb away from a low position (the controller may be dead)
     failsafe_safe_height_m: Annotated[float, Float("m", 0.0, 100.0,
                                                    "Controller commands stopped below this height above the EKF origin (the deck where "

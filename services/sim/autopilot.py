@@ -14,11 +14,14 @@ Reference: ``reference/ardupilot-sitl/README.md`` (ArduCopter V4.7.0-dev, hexa, 
   for ``takeoff_spool_s`` (SITL: 3.3 s from the command to lift-off), then the vehicle climbs at ``takeoff_speed_mps``
   (WPNAV_SPEED_UP 2.5 m/s, accel 1 m/s^2) holding its horizontal position and heading.
 - SET_POSITION_TARGET_LOCAL_NED: obeyed only in GUIDED, only MAV_FRAME_LOCAL_NED (1), only velocity setpoints
-  (position and acceleration ignored: type masks 3527 velocity, 2503 velocity + yaw, 1479 velocity + yaw rate, or any
-  mask with the same meaning). Everything else is ignored silently (counted in ``ignored_setpoints``; no ACK, no
-  STATUSTEXT, as ArduCopter does for what it does not support). Note: real ArduCopter also flies position and
-  acceleration targets and frames 7/8/9 (LOCAL_OFFSET_NED, BODY_NED, BODY_OFFSET_NED); deckland sends none of these,
-  so the emulation ignores them rather than half-supporting them. Ignored while landed (a takeoff is needed to leave the ground); a velocity setpoint
+  with or without an acceleration (position ignored: type masks 3527 velocity, 2503 velocity + yaw, 1479 velocity +
+  yaw rate, 2055 velocity + acceleration + yaw, or any mask with the same meaning). As ArduCopter's velaccel submode
+  (``ModeGuided::set_velaccel``, ``AC_PosControl::input_vel_accel_xy/z``): the acceleration is added to the shaper's
+  limited correction (``shape_vel_accel``, limit_output false) and moves the target velocity on between setpoints
+  (``update_vel_accel``); GUID_TIMEOUT zeroes both. Everything else is ignored silently (counted in
+  ``ignored_setpoints``; no ACK, no STATUSTEXT, as ArduCopter does for what it does not support). Note: real
+  ArduCopter also flies position targets, acceleration-only targets and frames 7/8/9 (LOCAL_OFFSET_NED, BODY_NED,
+  BODY_OFFSET_NED); deckland sends none of these, so the emulation ignores them rather than half-supporting them. Ignored while landed (a takeoff is needed to leave the ground); a velocity setpoint
   during the takeoff climb takes over (velocity submode). Velocities are clipped to the limits of Table 6.7
   (``wpnav_speed_*``).
 - Yaw: ignored -> the nose turns toward the direction of travel when the ground speed exceeds 1 m/s (WP_YAW_BEHAVIOR 2,
@@ -80,6 +83,7 @@ _ACC = 64 | 128 | 256
 _FORCE = 512
 _YAW = 1024
 _YAW_RATE = 2048
+_ZERO3 = (0.0, 0.0, 0.0)
 
 #: type_mask ArduCopter reports in POSITION_TARGET_LOCAL_NED (as measured)
 REPORT_MASK_VELOCITY = 3079
@@ -147,11 +151,12 @@ class _Shaper1D:
     def reset(self, pos: float, vel: float) -> None:
         self.pos, self.vel, self.acc = pos, vel, 0.0
 
-    def step(self, vel_input: float, accel_max: float, jerk_max: float, dt: float) -> None:
+    def step(self, vel_input: float, accel_input: float, accel_max: float, jerk_max: float, dt: float) -> None:
         err = vel_input - self.vel
         kpa = jerk_max / accel_max
         a_t = sqrt_controller(err, kpa, jerk_max, dt)
-        a_t = max(-accel_max, min(accel_max, a_t))
+        # the correction is limited, the input acceleration added after it (GUIDED: limit_output false)
+        a_t = max(-accel_max, min(accel_max, a_t)) + accel_input
         da = a_t - self.acc
         lim = jerk_max * dt
         self.acc += max(-lim, min(lim, da))
@@ -170,15 +175,16 @@ class _Shaper2D:
     def reset(self, pn: float, pe: float, vn: float, ve: float) -> None:
         self.pn, self.pe, self.vn, self.ve, self.an, self.ae = pn, pe, vn, ve, 0.0, 0.0
 
-    def step(self, vn_in: float, ve_in: float, accel_max: float, jerk_max: float, dt: float) -> None:
+    def step(self, vn_in: float, ve_in: float, an_in: float, ae_in: float, accel_max: float, jerk_max: float,
+             dt: float) -> None:
         en, ee = vn_in - self.vn, ve_in - self.ve
         e = math.hypot(en, ee)
         if e > 0.0:
             a = sqrt_controller(e, jerk_max / accel_max, jerk_max, dt)
             a = min(a, accel_max)
-            tn, te = en / e * a, ee / e * a
+            tn, te = en / e * a + an_in, ee / e * a + ae_in
         else:
-            tn = te = 0.0
+            tn, te = an_in, ae_in
         dn, de = tn - self.an, te - self.ae
         d = math.hypot(dn, de)
         lim = jerk_max * dt
@@ -229,6 +235,7 @@ class ArduCopterModel:
         # guided
         self._submode = "velocity"  # velocity | takeoff | position
         self._sp_vel = (0.0, 0.0, 0.0)
+        self._sp_acc = _ZERO3  # acceleration target (type masks with acceleration), m/s^2 NED
         self._sp_time = -1e9
         self._sp_yaw_mode = "look_ahead"  # look_ahead | fixed | rate
         self._sp_yaw = 0.0
@@ -354,11 +361,15 @@ class ArduCopterModel:
     def set_position_target_local_ned(self, frame: int, type_mask: int, x: float, y: float, z: float, vx: float,
                                       vy: float, vz: float, afx: float, afy: float, afz: float, yaw: float,
                                       yaw_rate: float) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED. Silently ignored unless GUIDED, frame 1 and a velocity-only mask."""
+        """SET_POSITION_TARGET_LOCAL_NED. Silently ignored unless GUIDED, frame 1 and a velocity mask (position
+        ignored), with or without acceleration (ArduCopter's set_velaccel: acceleration used unless all three of
+        its ignore bits are set)."""
+        use_acc = (type_mask & _ACC) != _ACC
         ok = (self.custom_mode == GUIDED and frame == MAV_FRAME_LOCAL_NED
-              and (type_mask & _POS) == _POS and (type_mask & _VEL) == 0 and (type_mask & _ACC) == _ACC
+              and (type_mask & _POS) == _POS and (type_mask & _VEL) == 0
               and not (type_mask & _FORCE) and (type_mask & (_YAW | _YAW_RATE)) != 0
-              and all(math.isfinite(v) for v in (vx, vy, vz)))
+              and all(math.isfinite(v) for v in (vx, vy, vz))
+              and (not use_acc or all(math.isfinite(v) for v in (afx, afy, afz))))
         if ok and not (type_mask & _YAW) and not math.isfinite(yaw):
             ok = False
         if ok and not (type_mask & _YAW_RATE) and not math.isfinite(yaw_rate):
@@ -378,6 +389,7 @@ class ArduCopterModel:
             self._submode = "velocity"
             self._takeoff_climbing = False
         self._sp_vel = (vx, vy, vz)
+        self._sp_acc = (afx, afy, afz) if use_acc else _ZERO3
         self._sp_time = self._t
         self._timed_out = False
         if not (type_mask & _YAW):
@@ -449,7 +461,7 @@ class ArduCopterModel:
         if m == GUIDED:
             # ArduCopter (4.5+) starts GUIDED in the velocity submode with a zero target
             self._submode = "velocity"
-            self._sp_vel = (0.0, 0.0, 0.0)
+            self._sp_vel, self._sp_acc = (0.0, 0.0, 0.0), _ZERO3
             self._timed_out = True
             self._sp_yaw_mode = "look_ahead"
         elif m == BRAKE:
@@ -504,7 +516,7 @@ class ArduCopterModel:
                     self.land_complete = True
                     self._landed_since = self._t
                     self._submode = "velocity" if mode == GUIDED else self._submode
-                    self._sp_vel = (0.0, 0.0, 0.0)
+                    self._sp_vel, self._sp_acc = (0.0, 0.0, 0.0), _ZERO3
                     self._timed_out = True
             else:
                 self._on_surface_s = 0.0
@@ -516,6 +528,7 @@ class ArduCopterModel:
         # ------------------------------------------------------------ mode logic -> velocity inputs
         vin_n = vin_e = 0.0
         vin_d = 0.0
+        ain = _ZERO3
         accel_xy = p.accel_xy_mps2
         yaw_mode = "hold"
         thrust_override = None
@@ -527,6 +540,7 @@ class ArduCopterModel:
                     self._timed_out = True
                 if not self._timed_out:
                     vin_n, vin_e, vin_d = self._sp_vel
+                    ain = self._sp_acc
                 yaw_mode = self._sp_yaw_mode
             else:  # position hold
                 pass
@@ -542,7 +556,9 @@ class ArduCopterModel:
             thrust_override = 0.0  # no RC: throttle stick low
         # ------------------------------------------------------------ position controller
         if thrust_override is None:
-            an, ae, ad = self._pos_control(dt, vin_n, vin_e, vin_d, accel_xy)
+            an, ae, ad = self._pos_control(dt, vin_n, vin_e, vin_d, accel_xy, ain)
+            if ain != _ZERO3:  # update_vel_accel: the target velocity moves on with its acceleration
+                self._sp_vel = (vin_n + ain[0] * dt, vin_e + ain[1] * dt, vin_d + ain[2] * dt)
         else:
             an = ae = 0.0
             ad = 0.0
@@ -649,12 +665,14 @@ class ArduCopterModel:
                 return (dn / dist * v, de / dist * v, 0.0) if dist > 0 else (0.0, 0.0, 0.0)
         return 0.0, 0.0, self._land_speed()
 
-    def _pos_control(self, dt: float, vin_n: float, vin_e: float, vin_d: float, accel_xy: float
-                     ) -> tuple[float, float, float]:
+    def _pos_control(self, dt: float, vin_n: float, vin_e: float, vin_d: float, accel_xy: float,
+                     ain: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> tuple[float, float, float]:
         p = self.p
         xy, z = self._xy, self._z
-        xy.step(vin_n, vin_e, accel_xy, p.jerk_xy_mps3 if accel_xy <= p.accel_xy_mps2 else 3.0 * accel_xy, dt)
-        z.step(vin_d, p.accel_z_mps2, p.jerk_z_mps3, dt)
+        ain_n, ain_e, ain_d = ain
+        xy.step(vin_n, vin_e, ain_n, ain_e, accel_xy,
+                p.jerk_xy_mps3 if accel_xy <= p.accel_xy_mps2 else 3.0 * accel_xy, dt)
+        z.step(vin_d, ain_d, p.accel_z_mps2, p.jerk_z_mps3, dt)
         # horizontal: position P (sqrt controller) + velocity PI + acceleration feedforward
         en, ee = xy.pn - self.n, xy.pe - self.e
         e = math.hypot(en, ee)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from deckland.shared.deck import DEFAULT_RADIUS_M, DeckRadius
+from deckland.shared.deck import DEFAULT_RADIUS_M, VEHICLE_HEIGHT_OFFSET_M, DeckRadius
 from deckland.shared.params import Bool, Choice, Float, Int, Params
 
 #: significant wave height (m) used for each sea-state code: the middle of the code's Hs band (WMO sea-state table)
@@ -68,7 +68,7 @@ class SimParams(Params, kw_only=True):
     crash_tilt_deg: Annotated[float, Float("deg", 5.0, 90.0,
                                            "Vehicle tilt relative to the deck at contact that is a crash")] = 35.0
     gear_height_m: Annotated[float, Float("m", 0.0, 1.0,
-                                          "Height of the vehicle's centre of mass above its landing-gear feet")] = 0.15
+                                          "Height of the vehicle's centre of mass above its landing-gear feet")] = VEHICLE_HEIGHT_OFFSET_M
     # ---------------------------------------------------------------- vehicle (3DR Hexa, Table 2.1)
     mass_kg: Annotated[float, Float("kg", 0.5, 20.0, "Vehicle mass, fully loaded")] = 2.73
     arm_length_m: Annotated[float, Float("m", 0.05, 2.0, "Rotor arm length (centre to rotor axis)")] = 0.30
