@@ -243,17 +243,24 @@ def test_forecast_accel_is_the_second_difference_nearest_the_time():
 def test_heave_acceleration_is_fed_forward_over_the_raw_deck_only():
     """``heave_accel_feedforward`` times the forecast's acceleration ``heave_lead_s`` ahead, limited, goes out with
     the velocity where the deck's heave rate is fed forward (raw deck); none over the filtered deck, none when the
-    gain is 0 (the thesis), none pushing the command past a velocity limit."""
+    gain is 0 (the thesis), none pushing the command past a velocity limit; downward only up to its own limit
+    (default 0: less thrust would lean a vehicle in wind further)."""
     fc = [0.0, 0.25, 0.75, 1.25, 1.5]
     kw = dict(height_ref_m=10.0, use_filtered_deck=False)
     on = load(ControllerParams, {**AT_FEET, "heave_accel_feedforward": 0.5, "max_accel_feedforward_mps2": 1.5,
-                                 "heave_lead_s": 0.3})
+                                 "max_accel_feedforward_down_mps2": 1.5, "heave_lead_s": 0.3})
     _, c = _one_step(on, veh=(0.0, 0.0, -10.0), dk=deck(T0, fc=fc), **kw)
     assert c.ad_mps2 == pytest.approx(0.5 * 4.0 * 0.75)  # 2.0 limited to 1.5
     _, c = _one_step(on, veh=(0.0, 0.0, -10.0), dk=deck(T0, fc=fc), **dict(kw, use_filtered_deck=True))
     assert c.ad_mps2 == 0.0
-    _, c = _one_step(load(ControllerParams, AT_FEET), veh=(0.0, 0.0, -10.0), dk=deck(T0, fc=fc), **kw)
+    off = load(ControllerParams, {**AT_FEET, "heave_accel_feedforward": 0.0})
+    _, c = _one_step(off, veh=(0.0, 0.0, -10.0), dk=deck(T0, fc=fc), **kw)
     assert c.ad_mps2 == 0.0
+    _, c = _one_step(load(ControllerParams, AT_FEET), veh=(0.0, 0.0, -10.0), dk=deck(T0, fc=fc), **kw)
+    assert c.ad_mps2 == 0.0  # the default: downward not fed forward
+    rising = [1.5, 1.25, 0.75, 0.25, 0.0]  # -4 m/s^2 (up) at 0.25 s
+    _, c = _one_step(load(ControllerParams, AT_FEET), veh=(0.0, 0.0, -8.5), dk=deck(T0, fc=rising), **kw)
+    assert c.ad_mps2 == pytest.approx(-1.0)  # upward: 0.3 x 4 m/s^2, limited to 1 m/s^2
     _, c = _one_step(on, veh=(0.0, 0.0, -60.0), dk=deck(T0, fc=fc), height_ref_m=2.0)  # descending at its limit
     assert c.vd_mps == pytest.approx(on.max_descent_mps) and c.ad_mps2 == 0.0
 

@@ -12,6 +12,7 @@ from conftest import wait_for
 from deckland.services.estimator.params import EstimatorParams
 from deckland.shared import keys
 from deckland.shared.codec import decode, encode
+from deckland.shared.deck import VEHICLE_HEIGHT_OFFSET_M
 from deckland.shared.messages import (
     AutopilotOdometry,
     DeckState,
@@ -205,7 +206,9 @@ def test_controller_over_zenoh(zenoh_router, zsession):
         assert hz >= 20.0
         c = cmds.last()
         assert c.err_north_m == pytest.approx(5.0, abs=0.01) and c.horizontal_error_m == pytest.approx(5.0, abs=0.01)
-        assert c.height_above_deck_m == pytest.approx(10.0, abs=0.01) and c.height_ref_m == 4.0
+        # the antenna 10 m above the deck: the feet (the default vehicle_height_offset_m below it) 9.85 m
+        assert c.height_above_deck_m == pytest.approx(10.0 - VEHICLE_HEIGHT_OFFSET_M, abs=0.01)
+        assert c.height_ref_m == 4.0
         assert c.vd_mps > 0.5  # 6 m above the reference: descend
         p = run.svc.params
         shaped = math.sqrt(2 * p.max_accel_horizontal_mps2 * 5.0)
@@ -238,7 +241,7 @@ def test_controller_over_zenoh(zenoh_router, zsession):
         time.sleep(0.5)
         late = cmds.since(t0)
         assert late and all(c.engaged and c.vd_mps <= 1e-9 for c in late)
-        assert all(c.height_ref_m == pytest.approx(10.0, abs=0.1) for c in late)
+        assert all(c.height_ref_m == pytest.approx(10.0 - VEHICLE_HEIGHT_OFFSET_M, abs=0.1) for c in late)
 
         # RTK and odometry go silent too: zero velocity
         stop_feed.set()

@@ -1020,7 +1020,7 @@ def test_rough_hold_height_lowers_the_final_hold_over_a_rough_deck_only():
     assert f.final_hold_height_m(deck(1.0)) == pytest.approx(1.2)
     mid = 0.5 * (p.calm_heave_sigma_m + p.rough_heave_sigma_m)
     assert f.final_hold_height_m(deck(mid)) == pytest.approx(0.5 * (p.small_cylinder_bottom_m + 1.2))
-    assert LandingFsm(FsmParams()).final_hold_height_m(deck(1.0)) == pytest.approx(1.2)  # the default
+    assert LandingFsm(FsmParams()).final_hold_height_m(deck(1.0)) == pytest.approx(1.05)  # the default (at the feet)
     assert LandingFsm(FsmParams(rough_hold_height_m=0.0)).final_hold_height_m(deck(1.0)) == pytest.approx(2.0)  # off
     assert LandingFsm(FsmParams(rough_hold_height_m=1.2, permission_policy="thesis")).final_hold_height_m(
         deck(1.0)) == pytest.approx(2.0)

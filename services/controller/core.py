@@ -285,7 +285,7 @@ class Controller:
         if p.heave_accel_feedforward <= 0.0:
             return 0.0
         a = p.heave_accel_feedforward * forecast_accel(deck, max(now - deck.sample_time_s, 0.0) + p.heave_lead_s)
-        return min(max(a, -p.max_accel_feedforward_mps2), p.max_accel_feedforward_mps2)
+        return min(max(a, -p.max_accel_feedforward_mps2), p.max_accel_feedforward_down_mps2)
 
     def _idle(self, now: float, inp: ControllerInputs, mode: str, engaged: bool, source: VehicleSource = "none") -> VelocityCommand:
         self.mode = mode

@@ -86,9 +86,15 @@ class ControllerParams(Params, kw_only=True):
                                                     "0.3: the forecast's curvature is half noise (rms error 0.5 of "
                                                     "1.0 m/s^2 at sea state 5); 0.7 and 1.0 closed faster at sea "
                                                     "state 5 (README, eighth round)")] = 0.3
-    max_accel_feedforward_mps2: Annotated[float, Float("m/s^2", 0.0, 10.0, "Limit of that acceleration (at 2.5 a "
+    max_accel_feedforward_mps2: Annotated[float, Float("m/s^2", 0.0, 10.0, "Limit of that acceleration upward (at 2.5 a "
                                                        "saturated forecast acceleration drove a descent to a 1.2 m/s "
                                                        "contact)")] = 1.0
+    max_accel_feedforward_down_mps2: Annotated[float, Float("m/s^2", 0.0, 10.0, "Limit of that acceleration downward: "
+                                                            "less thrust leans a vehicle holding station in wind "
+                                                            "further (tan = horizontal / (g - down)): at wind 12 m/s "
+                                                            "1.0 tipped 3 of 600 touchdowns past 35 deg on the "
+                                                            "rolling deck; 0: only upward (a deck turning up into "
+                                                            "the vehicle, the fast contacts)")] = 0.0
     touchdown_flare_height_m: Annotated[float, Float("m", 0.0, 5.0, "In the touchdown push, below this height of the "
                                                      "vehicle above the deck the descent rate relative to it tapers "
                                                      "(linearly in the height) to touchdown_flare_rate_mps at the deck; "
