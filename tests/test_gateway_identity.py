@@ -259,6 +259,11 @@ def test_signed_link_ignores_a_spoofer_with_the_autopilots_ids(procs, zenoh_rout
         assert bus.command("arm").accepted and scripted.armed  # commands flow both ways, signed
         assert scripted.parser.signing.goodsig_count > 0 and scripted.parser.signing.reject_count == 0
         assert bus.command("disarm").accepted and not scripted.armed
+        # the disarm is acknowledged before the autopilot's next HEARTBEAT shows it: start from a status that does
+        # (a status stamped after t0 from the armed HEARTBEAT before it is not the spoofer's doing)
+        t_disarm = time.time()
+        wait_for(lambda: any(s.stamp_s > t_disarm and s.connected and not s.armed for s in bus.status), 5,
+                 what="the disarm in the autopilot's status")
         unsigned, wrong = _mav(1, 1), _mav(1, 1, WRONG_KEY)
         replay = list(scripted.sent_heartbeats[:20])  # genuine frames, already seen
         t0 = time.time()
