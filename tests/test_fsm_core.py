@@ -10,6 +10,7 @@ import math
 import pytest
 from deckland.services.fsm.core import FsmInputs, LandingFsm, State
 from deckland.services.fsm.params import FsmParams
+from deckland.services.fsm.policies import deck_heave_sigma_m
 from deckland.shared.messages import (
     DECK_FORECAST_LEN,
     DECK_FORECAST_STEP_S,
@@ -1036,7 +1037,9 @@ def test_mean_hold_over_a_rough_deck_holds_clear_of_the_heave_then_lands():
     r.to_hover()
     r.send("land")
     r.until(in_state(State.FINAL), 120, "FINAL")
-    assert r.fsm._hold_m == pytest.approx(3.5 * 1.4 / math.sqrt(2) + 0.5)
+    # the sigma is the larger of the running one (1.4 / sqrt 2) and the forecast window's, which depends on the phase
+    sigma = deck_heave_sigma_m(r.fsm._deck_seen)
+    assert sigma >= 1.4 / math.sqrt(2) - 1e-9 and r.fsm._hold_m == pytest.approx(3.5 * sigma + 0.5)
     lowest = math.inf
     while r.state() == State.FINAL:
         assert r.out.state.use_filtered_deck
@@ -1127,7 +1130,8 @@ def test_wind_beyond_the_lean_limit_stops_the_landing_early_with_the_reason():
     r = _leaning_run(FsmParams(), lean_deg=29.0, drift_mps=0.5, angle_max_deg=30.0)
     assert r.fsm.wind_limited and not r.fsm.land_requested
     assert r.out.state.reason.startswith(WIND_LIMIT_REASON) and "ANGLE_MAX 30" in r.out.state.reason
-    assert r.state() == State.HOVER  # (the drift out of the large cylinder went around once first)
+    # (the drift out of the large cylinder went around once first: the climb back may still be under way)
+    r.until(in_state(State.HOVER), 30, "HOVER")
     r.send("land")
     r.tick()
     res = [x for x in r.results if x.command == "land"][-1]

@@ -51,9 +51,14 @@ class FsmParams(Params, kw_only=True):
 
     # ---------------------------------------------------------------- speeds
     descent_rate_mps: Annotated[float, Float("m/s", 0.1, 2.5,
-                                             "DESCENT: rate at which the reference is lowered (filtered deck)")] = 1.0
+                                             "DESCENT: rate at which the reference is lowered (filtered deck); 1.5 "
+                                             "(thesis 1.0): ArduCopter's default WPNAV_SPEED_DN, to which it clips "
+                                             "GUIDED descents; 3.6 s sooner at the small cylinder's top from 15 m "
+                                             "(README, ninth round)")] = 1.5
     final_descent_rate_mps: Annotated[float, Float("m/s", 0.05, 2.0,
-                                                   "FINAL: rate down to the hold height (raw deck)")] = 0.3
+                                                   "FINAL: rate down to the hold height (raw deck); 0.45 (thesis "
+                                                   "0.3): 2.4 s sooner at the hold over a rough deck, the closing "
+                                                   "speeds unchanged at sea states 4-5 (README, ninth round)")] = 0.45
     touchdown_descent_mps: Annotated[float, Float("m/s", 0.05, 2.5,
                                                   "TOUCHDOWN: descent rate relative to the deck (thesis 0.1, fix (d): 0.6-1.0; 0.4 "
                                                   "since issue 13: slower contacts at sea states 3-6 in the lockstep "
