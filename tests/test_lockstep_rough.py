@@ -22,8 +22,8 @@ from deckland.lockstep import fly_landing
 #: rule's 0.2 m, the 1.2 m hold and the 0.6 m commit height counted that in), velocity setpoints without the deck's
 #: heave acceleration, the closing feedback at 1.0. Every earlier round's base below pins these too where it does not
 #: set them itself (its rules were tuned without them)
-#: the default before the ninth round: DESCENT at 1 m/s and FINAL at 0.3 m/s (the thesis's), every earlier base too
-EIGHTH = {"fsm": {"descent_rate_mps": 1.0, "final_descent_rate_mps": 0.3}}
+#: the default before the ninth round: DESCENT at 1 m/s unbraked and FINAL at 0.3 m/s (the thesis's), every earlier base too
+EIGHTH = {"fsm": {"descent_rate_mps": 1.0, "final_descent_rate_mps": 0.3, "descent_brake_mps2": 0.0}}
 SEVENTH = {"fsm": {"vehicle_height_offset_m": 0.0, "landed_height_m": 0.2, "rough_hold_height_m": 1.2,
                    "touchdown_commit_height_m": 0.6, **EIGHTH["fsm"]},
            "controller": {"vehicle_height_offset_m": 0.0, "heave_accel_feedforward": 0.0,
@@ -290,11 +290,11 @@ def test_the_deck_s_acceleration_fed_forward_closes_gently_where_the_lagging_veh
 @pytest.mark.parametrize(("wind", "seed"), [(0.0, 2038838899), (8.0, 1936773058), (12.0, 1939940658)])
 def test_the_faster_descents_land_within_30_s_where_the_thesis_rates_took_longer(wind, seed):
     """The ninth round (tuning seed 55555, sea state 4, ship steered downwind): DESCENT at ArduCopter's
-    WPNAV_SPEED_DN (1.5 m/s) and FINAL at 0.45 m/s bring the vehicle to the hold over the rough deck 6 s sooner; in
-    these landings the sooner hold also met a quiescent window the slower one missed (35-41 s from the land command
-    with the eighth round's rates). As gently: the same push from the same hold."""
+    WPNAV_SPEED_DN (1.5 m/s, braked to FINAL's rate over its last 2 m) and FINAL at 0.45 m/s bring the vehicle to the
+    hold over the rough deck 5 s sooner; in these landings the sooner hold also met a quiescent window the slower one
+    missed (35-41 s from the land command with the eighth round's rates, under the 30 s goal now). As gently."""
     eighth = _fly_steered(_with("fsm", {}, base=EIGHTH), wind=wind, sea=4, seed=seed)
     new = _fly_steered(_profile(False), wind=wind, sea=4, seed=seed)
     assert eighth.outcome == "landed" and eighth.time_to_land_s > 34.0, eighth
-    assert new.outcome == "landed" and new.time_to_land_s < 25.0 and new.touchdown_rel_vz_mps < 0.35, new
+    assert new.outcome == "landed" and new.time_to_land_s < 30.0 and new.touchdown_rel_vz_mps < 0.35, new
     assert new.retries == 0, new

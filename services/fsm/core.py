@@ -9,8 +9,9 @@ TAKEOFF    the autopilot takes off: set_mode GUIDED, arm, takeoff ``takeoff_alt_
            flies the takeoff). Once ``takeoff_handover_m`` above the deck -> HOVER.
 HOVER [1]  engaged, filtered deck, reference ramps to ``hover_height_m``. Land flag set -> DESCENT.
            (HOVER, ABORT and FAILSAFE use the raw deck while below the small cylinder's top.)
-DESCENT[2] reference lowered at ``descent_rate_mps`` down to the small cylinder's top (never below it in DESCENT),
-           filtered deck. ``outside_large_timeout_s`` continuously outside the large cylinder -> go-around.
+DESCENT[2] reference lowered at ``descent_rate_mps`` (never faster than the autopilot's WPNAV_SPEED_DN once read)
+           down to the small cylinder's top (never below it in DESCENT), filtered deck. ``outside_large_timeout_s``
+           continuously outside the large cylinder -> go-around.
            ``inside_large_required_s`` continuously inside, at the small cylinder's top and inside its radius -> FINAL.
 FINAL [3]  raw deck, reference lowered at ``final_descent_rate_mps`` to the hold height ``small_cylinder_bottom_m``
            and held. Leaving the small cylinder's radius -> back to DESCENT (a retry). Held at the hold height inside
@@ -276,6 +277,10 @@ class LandingFsm:
         #: the vehicle's vertical acceleration limit the landing is sized to (the autopilot's WPNAV_ACCEL_Z when read)
         self.vehicle_accel_mps2 = self.p.vehicle_max_accel_mps2
         self._ap_accel_mps2: float | None = None  # WPNAV_ACCEL_Z as the gateway read it
+        #: DESCENT's (and the climbs' downward) reference rate: descent_rate_mps, never faster than the autopilot's
+        #: WPNAV_SPEED_DN once read (ArduCopter clips GUIDED descents to it: a faster reference runs away below)
+        self.descent_rate_mps = self.p.descent_rate_mps
+        self._ap_speed_dn_mps: float | None = None  # WPNAV_SPEED_DN as the gateway read it
         self.state = State.IDLE
         self.reason = "start"
         self.land_requested = False
@@ -338,7 +343,11 @@ class LandingFsm:
         """The policy's vehicle model takes the autopilot's WPNAV_ACCEL_Z once read (vehicle_accel_from_autopilot)."""
         if ap is not None and ap.wpnav_accel_z_mps2 is not None and ap.wpnav_accel_z_mps2 > 0.0:
             self._ap_accel_mps2 = ap.wpnav_accel_z_mps2
+        if ap is not None and ap.wpnav_speed_dn_mps is not None and ap.wpnav_speed_dn_mps > 0.0:
+            self._ap_speed_dn_mps = ap.wpnav_speed_dn_mps
         p = self.p
+        dn = self._ap_speed_dn_mps
+        self.descent_rate_mps = min(p.descent_rate_mps, dn) if dn is not None else p.descent_rate_mps
         accel = (self._ap_accel_mps2 if p.vehicle_accel_from_autopilot and self._ap_accel_mps2 is not None
                  else p.vehicle_max_accel_mps2)
         if accel == self.vehicle_accel_mps2 and not force:
@@ -830,18 +839,28 @@ class LandingFsm:
     def _active_hover(self, now: float, dt: float, elapsed: float) -> None:
         p = self.p
         self._filtered = self._airborne()
-        self._ramp(p.hover_height_m, dt, p.descent_rate_mps, p.climb_rate_mps)
+        self._ramp(p.hover_height_m, dt, self.descent_rate_mps, p.climb_rate_mps)
         if self.land_requested:
             self._go(State.DESCENT, f"land requested (attempt {self.attempt}, retries {self.retries})", now)
 
     # DESCENT [2]
+    def _braked_descent_rate(self) -> float:
+        """DESCENT's rate, braked at ``descent_brake_mps2`` to FINAL's as the reference nears the small cylinder's
+        top: a vehicle still coming down at 1.5 m/s when FINAL starts sinks a metre further if a fault strikes
+        then (its stopping distance, and GUID_TIMEOUT on its last setpoint when the gateway is gone)."""
+        p = self.p
+        if p.descent_brake_mps2 <= 0.0:
+            return self.descent_rate_mps
+        left = max(0.0, self._ref_m - p.small_cylinder_top_m)
+        return min(self.descent_rate_mps, max(p.final_descent_rate_mps, math.sqrt(2.0 * p.descent_brake_mps2 * left)))
+
     def _active_descent(self, now: float, dt: float, elapsed: float) -> None:
         p, g = self.p, self.geo
         self._airborne()
         self._filtered = True
         # the height it tracks: above the wave-filtered deck (the raw one heaves under it)
         hf = g.height_filtered_m if g.height_filtered_m is not None else g.height_m
-        self._ramp(p.small_cylinder_top_m, dt, p.descent_rate_mps, p.climb_rate_mps)
+        self._ramp(p.small_cylinder_top_m, dt, self._braked_descent_rate(), p.climb_rate_mps)
         inside = self._in_large()
         outside_s = self._timer("outside", not inside, dt)
         inside_s = self._timer("inside", inside, dt)
@@ -1102,7 +1121,7 @@ class LandingFsm:
     def _active_abort(self, now: float, dt: float, elapsed: float) -> None:
         p, hl = self.p, self.health
         self._filtered = self._airborne()
-        self._ramp(p.hover_height_m, dt, p.descent_rate_mps, p.climb_rate_mps)
+        self._ramp(p.hover_height_m, dt, self.descent_rate_mps, p.climb_rate_mps)
         sh = self.geo.safety_height_m
         done = sh is not None and sh >= p.hover_height_m - p.abort_height_tolerance_m
         if done or elapsed > p.abort_timeout_s:
@@ -1122,7 +1141,7 @@ class LandingFsm:
     def _active_failsafe(self, now: float, dt: float, elapsed: float) -> None:
         p, hl = self.p, self.health
         self._filtered = self._airborne()
-        self._ramp(self._target_m, dt, p.descent_rate_mps, p.climb_rate_mps)
+        self._ramp(self._target_m, dt, self.descent_rate_mps, p.climb_rate_mps)
         ok_s = self._timer("healthy", hl.flight_ok, dt)
         if hl.flight_ok and ok_s >= p.failsafe_recover_s:
             self._go(State.HOVER, f"data healthy for {p.failsafe_recover_s:g} s: land again to land", now)

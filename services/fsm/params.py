@@ -53,8 +53,16 @@ class FsmParams(Params, kw_only=True):
     descent_rate_mps: Annotated[float, Float("m/s", 0.1, 2.5,
                                              "DESCENT: rate at which the reference is lowered (filtered deck); 1.5 "
                                              "(thesis 1.0): ArduCopter's default WPNAV_SPEED_DN, to which it clips "
-                                             "GUIDED descents; 3.6 s sooner at the small cylinder's top from 15 m "
-                                             "(README, ninth round)")] = 1.5
+                                             "GUIDED descents (and a lower WPNAV_SPEED_DN, once read, lowers this); "
+                                             "3.6 s sooner at the small cylinder's top from 15 m (README, ninth "
+                                             "round)")] = 1.5
+    descent_brake_mps2: Annotated[float, Float("m/s^2", 0.0, 5.0,
+                                               "DESCENT: the reference's rate falls to final_descent_rate_mps by "
+                                               "the small cylinder's top at this deceleration (from 1.5 m/s: the "
+                                               "last 2 m, 0.7 s longer), so that FINAL starts slow (a fault then: "
+                                               "ArduCopter flies its last setpoint for GUID_TIMEOUT and brakes; at "
+                                               "sea state 5 18 of 30 FINAL fault cases sank below the top or more "
+                                               "than 0.8 m unbraked, README ninth round); 0: off (thesis)")] = 0.5
     final_descent_rate_mps: Annotated[float, Float("m/s", 0.05, 2.0,
                                                    "FINAL: rate down to the hold height (raw deck); 0.45 (thesis "
                                                    "0.3): 2.4 s sooner at the hold over a rough deck, the closing "
