@@ -61,8 +61,9 @@ class FsmParams(Params, kw_only=True):
                                                "the small cylinder's top at this deceleration (from 1.5 m/s: the "
                                                "last 2 m, 0.7 s longer), so that FINAL starts slow (a fault then: "
                                                "ArduCopter flies its last setpoint for GUID_TIMEOUT and brakes; at "
-                                               "sea state 5 18 of 30 FINAL fault cases sank below the top or more "
-                                               "than 0.8 m unbraked, README ninth round); 0: off (thesis)")] = 0.5
+                                               "sea state 5 over 40 seeds 118 of 240 FINAL fault cases broke the "
+                                               "campaign's rules unbraked, 105 braked, 106 at the eighth round's "
+                                               "1 m/s, and sank less: README ninth round); 0: off (thesis)")] = 0.5
     final_descent_rate_mps: Annotated[float, Float("m/s", 0.05, 2.0,
                                                    "FINAL: rate down to the hold height (raw deck); 0.45 (thesis "
                                                    "0.3): 2.4 s sooner at the hold over a rough deck, the closing "
