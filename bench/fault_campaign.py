@@ -20,6 +20,7 @@ import copy
 import statistics
 import sys
 import time
+import tomllib
 from typing import Any
 
 from deckland.envelope import load_profile
@@ -37,7 +38,10 @@ def _fsm_overrides(pairs: list[str]) -> dict[str, Any]:
         key, sep, value = kv.partition("=")
         if not sep:
             raise SystemExit(f"--fsm wants key=value, got {kv!r}")
-        out[key] = float(value) if value.replace(".", "", 1).replace("-", "", 1).isdigit() else value
+        try:  # a TOML value, as a profile's [fsm] table takes it (1.0, true, "ABORT"); bare text as a string
+            out[key] = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key] = value
     return out
 
 

@@ -1302,6 +1302,17 @@ def test_the_final_timeout_says_it_waited_for_a_lull():
     assert "waiting for a lull: leaning 25 deg > 22 deg" in why, why
 
 
+def _descent_msgs(p: FsmParams, setup=None) -> list:
+    """The FsmState messages of DESCENT in a landing from the hover point to FINAL (``setup(run)`` first)."""
+    r = Run(p)
+    if setup is not None:
+        setup(r)
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.FINAL), 120, "FINAL")
+    return [m for m in r.msgs if m.state == "DESCENT"]
+
+
 def test_descent_never_outruns_the_autopilots_wpnav_speed_dn():
     """ArduCopter clips GUIDED descents to WPNAV_SPEED_DN: once the gateway has read a limit below descent_rate_mps
     (1.5 m/s, ArduCopter's default limit), DESCENT lowers its reference no faster than the vehicle may follow; a
@@ -1309,20 +1320,18 @@ def test_descent_never_outruns_the_autopilots_wpnav_speed_dn():
     from deckland.shared.messages import AutopilotParams
 
     def descent_rates(speed_dn_mps: float) -> list[float]:
-        r = Run(FsmParams())
-        base = r.w.inputs
+        def with_limit(r: Run) -> None:
+            base = r.w.inputs
 
-        def inputs(commands=None):
-            inp = base(commands)
-            inp.autopilot_params = AutopilotParams(stamp_s=r.w.t, sample_time_s=r.w.t,
-                                                   wpnav_speed_dn_mps=speed_dn_mps)
-            return inp
+            def inputs(commands=None):
+                inp = base(commands)
+                inp.autopilot_params = AutopilotParams(stamp_s=r.w.t, sample_time_s=r.w.t,
+                                                       wpnav_speed_dn_mps=speed_dn_mps)
+                return inp
 
-        r.w.inputs = inputs
-        r.to_hover()
-        r.send("land")
-        r.until(in_state(State.FINAL), 120, "FINAL")
-        return [m.descent_rate_mps for m in r.msgs if m.state == "DESCENT"]
+            r.w.inputs = inputs
+
+        return [m.descent_rate_mps for m in _descent_msgs(FsmParams(), with_limit)]
 
     assert max(descent_rates(1.0)) == pytest.approx(1.0)
     assert max(descent_rates(3.0)) == pytest.approx(FsmParams().descent_rate_mps)
@@ -1332,15 +1341,8 @@ def test_descent_brakes_to_the_final_rate_by_the_small_cylinders_top():
     """descent_brake_mps2: DESCENT's reference comes down at descent_rate_mps, then, over the last
     v^2 / (2 a) metres, no faster than sqrt(2 a d) at d metres above the small cylinder's top (never slower than
     FINAL's rate), so that FINAL starts at FINAL's rate; 0 keeps the full rate to the top (the thesis)."""
-    def descent(p: FsmParams) -> list:
-        r = Run(p)
-        r.to_hover()
-        r.send("land")
-        r.until(in_state(State.FINAL), 120, "FINAL")
-        return [m for m in r.msgs if m.state == "DESCENT"]
-
     p = FsmParams()
-    msgs = descent(p)
+    msgs = _descent_msgs(p)
     top, a = p.small_cylinder_top_m, p.descent_brake_mps2
     assert max(m.descent_rate_mps for m in msgs) == pytest.approx(p.descent_rate_mps)
     for m in msgs:
@@ -1349,5 +1351,5 @@ def test_descent_brakes_to_the_final_rate_by_the_small_cylinders_top():
             braked = max(p.final_descent_rate_mps, math.sqrt(2.0 * a * (d + m.descent_rate_mps * DT)))
             assert m.descent_rate_mps <= braked + 1e-9
     assert [m.descent_rate_mps for m in msgs if m.descent_rate_mps > 0.0][-1] == pytest.approx(p.final_descent_rate_mps)
-    unbraked = descent(FsmParams(descent_brake_mps2=0.0))
+    unbraked = _descent_msgs(FsmParams(descent_brake_mps2=0.0))
     assert [m.descent_rate_mps for m in unbraked if m.descent_rate_mps > 0.0][-1] == pytest.approx(p.descent_rate_mps)

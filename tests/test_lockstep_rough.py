@@ -18,12 +18,12 @@ from deckland.services.fsm.core import WIND_LIMIT_REASON
 from deckland.envelope import load_profile
 from deckland.lockstep import fly_landing
 
+#: the default before the ninth round: DESCENT at 1 m/s unbraked and FINAL at 0.3 m/s (the thesis's), every earlier base too
+EIGHTH = {"fsm": {"descent_rate_mps": 1.0, "final_descent_rate_mps": 0.3, "descent_brake_mps2": 0.0}}
 #: the default before the eighth round: heights above the deck at the antenna (0.15 m above the feet; the contact
 #: rule's 0.2 m, the 1.2 m hold and the 0.6 m commit height counted that in), velocity setpoints without the deck's
 #: heave acceleration, the closing feedback at 1.0. Every earlier round's base below pins these too where it does not
 #: set them itself (its rules were tuned without them)
-#: the default before the ninth round: DESCENT at 1 m/s unbraked and FINAL at 0.3 m/s (the thesis's), every earlier base too
-EIGHTH = {"fsm": {"descent_rate_mps": 1.0, "final_descent_rate_mps": 0.3, "descent_brake_mps2": 0.0}}
 SEVENTH = {"fsm": {"vehicle_height_offset_m": 0.0, "landed_height_m": 0.2, "rough_hold_height_m": 1.2,
                    "touchdown_commit_height_m": 0.6, **EIGHTH["fsm"]},
            "controller": {"vehicle_height_offset_m": 0.0, "heave_accel_feedforward": 0.0,

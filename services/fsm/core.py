@@ -340,7 +340,8 @@ class LandingFsm:
         self._size_to_vehicle(None, force=True)
 
     def _size_to_vehicle(self, ap: AutopilotParams | None, *, force: bool = False) -> None:
-        """The policy's vehicle model takes the autopilot's WPNAV_ACCEL_Z once read (vehicle_accel_from_autopilot)."""
+        """The policy's vehicle model takes the autopilot's WPNAV_ACCEL_Z once read (vehicle_accel_from_autopilot);
+        the descents its WPNAV_SPEED_DN (never faster)."""
         if ap is not None and ap.wpnav_accel_z_mps2 is not None and ap.wpnav_accel_z_mps2 > 0.0:
             self._ap_accel_mps2 = ap.wpnav_accel_z_mps2
         if ap is not None and ap.wpnav_speed_dn_mps is not None and ap.wpnav_speed_dn_mps > 0.0:
