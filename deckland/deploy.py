@@ -14,6 +14,10 @@ Files (PEM; private keys mode 0600, never leave the computer they belong to):
     DIR/acl.json5                 the zenoh access-control table both routers load (see shared/zenoh_config.py)
 
 ``deckland deploy acl --vehicle hexa1 --ground ground --air hexa1-air --operator alice`` prints that table alone.
+
+``deckland deploy ardupilot --out DIR`` writes what the autopilot's SD card needs: ``DIR/scripts/deckland_guard.lua``
+(copy to APM/scripts; it climbs when the gateway's setpoints stop) beside ``DIR/deckland-vehicle.parm`` (the
+parameters, SCR_ENABLE 1 among them; the same list as ``deploy/ardupilot/deckland-vehicle.parm``).
 """
 
 from __future__ import annotations
@@ -197,6 +201,19 @@ def _identities(values: list[str] | None, role: str) -> list[Identity]:
     return [Identity.parse(v, role) for v in values or []]
 
 
+def _ardupilot(out: Path) -> int:
+    from deckland.sil import copy_ardupilot_scripts, vehicle_ardupilot_params, write_sitl_params
+
+    try:
+        scripts = copy_ardupilot_scripts(out / "scripts")
+        parm = write_sitl_params(out / "deckland-vehicle.parm", vehicle_ardupilot_params(), "deckland deploy ardupilot")
+    except OSError as exc:
+        log.error("%s", exc)
+        return 2
+    sys.stdout.write(json.dumps({"scripts": [str(f) for f in scripts], "parameters": str(parm)}, indent=2) + "\n")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="deckland deploy", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="what", required=True)
@@ -211,6 +228,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--vehicle", default="hexa1", help="vehicle id, for the ACL table (default hexa1)")
     c.add_argument("--new-ca", action="store_true", help="make a new CA even if DIR has one (revokes nothing: "
                    "every computer must get the new ca.pem)")
+    ap = sub.add_parser("ardupilot", help="the autopilot's SD card: deckland's Lua scripts and parameter file")
+    ap.add_argument("--out", required=True, metavar="DIR", help="output folder (scripts/ and deckland-vehicle.parm)")
     a = sub.add_parser("acl", help="print the zenoh access-control table (JSON)")
     a.add_argument("--vehicle", default="hexa1")
     a.add_argument("--air", action="append", required=True, metavar="NAME")
@@ -224,6 +243,8 @@ def main(argv: list[str] | None = None) -> int:
 
     args = build_parser().parse_args(argv)
     setup_logging("info")
+    if args.what == "ardupilot":
+        return _ardupilot(Path(args.out))
     try:
         air = _identities(args.air, "air")
         ground = _identities(args.ground, "ground")

@@ -44,9 +44,13 @@ log = logging.getLogger("deckland.sil")
 
 #: How deckland's vehicles are configured, as the emulation's SimParams (ArduPilot's names in ardupilot_params):
 #: GUID_TIMEOUT 1 s (ArduPilot's default 3 s flies a stale setpoint too long near a deck) and WPNAV_ACCEL_Z
-#: 2.5 m/s^2 (ArduPilot's default 1 m/s^2 cannot follow a deck heaving at sea state 5). The default profile's [sim]
-#: says the same (tests/test_envelope_cli.py holds them equal); real SITL gets them in deckland.parm.
-VEHICLE_PARAMS: dict[str, float] = {"guided_timeout_s": 1.0, "accel_z_mps2": 2.5}
+#: 2.5 m/s^2 (ArduPilot's default 1 m/s^2 cannot follow a deck heaving at sea state 5), SYSID_MYGCS 1 (the
+#: gateway) and SCR_ENABLE 1 (deckland_guard.lua climbs when the gateway's setpoints stop). The default profile's
+#: [sim] says the same (tests/test_envelope_cli.py holds them equal); real SITL gets them in deckland.parm.
+#: the gateway's MAVLink system id (its --source-system default): ArduPilot's SYSID_MYGCS, so FS_GCS watches it
+GATEWAY_SYSID = 1
+VEHICLE_PARAMS: dict[str, float] = {"guided_timeout_s": 1.0, "accel_z_mps2": 2.5, "sysid_mygcs": GATEWAY_SYSID,
+                                    "scr_enable": 1}
 
 
 def vehicle_param_args() -> list[str]:
@@ -84,9 +88,6 @@ class Ports:
     def free(cls) -> Ports:
         return cls(_free_port(), _free_port(), _free_port(), _free_port(), _free_port())
 
-
-#: the gateway's MAVLink system id (its --source-system default): ArduPilot's SYSID_MYGCS, so FS_GCS watches it
-GATEWAY_SYSID = 1
 SITL_ENV = "DECKLAND_ARDUPILOT_SITL"
 #: ArduCopter SITL's boot on the deck (JSON physics, sea state 4, ``--autopilot ardupilot`` runs): arming refused
 #: "Gyros inconsistent" until ~23 s, "Need Position Estimate" until EKF3 uses GPS, armed at 44.5-47.7 s
@@ -135,7 +136,8 @@ def vehicle_ardupilot_params() -> dict[str, float]:
     return {
         "GUID_TIMEOUT": VEHICLE_PARAMS["guided_timeout_s"],  # s: at most the gateway's max_guid_timeout_s (1 s)
         "WPNAV_ACCEL_Z": VEHICLE_PARAMS["accel_z_mps2"] * 100.0,  # cm/s^2: GUIDED follows the heaving deck
-        "SYSID_MYGCS": GATEWAY_SYSID,  # the GCS failsafe watches the gateway's HEARTBEAT
+        "SYSID_MYGCS": VEHICLE_PARAMS["sysid_mygcs"],  # the gateway: the GCS failsafe and the guard script watch it
+        "SCR_ENABLE": VEHICLE_PARAMS["scr_enable"],  # Lua: deckland_guard.lua in APM/scripts
         "FS_GCS_ENABLE": 5,  # LAND (the gateway refuses RTL-type actions: home is where the ship was)
         "FS_GCS_TIMEOUT": 5,  # s: five gateway heartbeat periods
     }
@@ -154,9 +156,22 @@ def deckland_sitl_params(hover_thrust: float) -> dict[str, float]:
     }
 
 
-def write_sitl_params(path: Path, values: dict[str, float]) -> Path:
+def copy_ardupilot_scripts(dest: Path) -> list[Path]:
+    """deckland's ArduPilot Lua scripts (package data, the files the emulation runs) into ``dest``: a vehicle's
+    APM/scripts on its SD card, or ArduPilot SITL's ``scripts/`` beside its working directory."""
+    from deckland.services.sim.scripting import package_scripts
+
+    dest.mkdir(parents=True, exist_ok=True)
+    out = []
+    for src in package_scripts():
+        (dest / src.name).write_bytes(src.read_bytes())
+        out.append(dest / src.name)
+    return out
+
+
+def write_sitl_params(path: Path, values: dict[str, float], writer: str = "deckland sil --autopilot ardupilot") -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("# written by deckland sil --autopilot ardupilot\n"
+    path.write_text(f"# written by {writer}\n"
                     + "".join(f"{k} {v:g}\n" for k, v in values.items()))
     return path
 
@@ -285,6 +300,8 @@ class Launcher:
         from deckland.services.sim.params import SimParams
 
         hover = self._sim_world_at_start().params.hover_thrust if self.ardupilot else SimParams().hover_thrust
+        assert self.sitl_dir is not None
+        copy_ardupilot_scripts(self.sitl_dir / "scripts")  # SITL runs ./scripts/*.lua (SCR_ENABLE 1)
         return write_sitl_params(self.sitl_param_file(), deckland_sitl_params(hover))
 
     def scenario_args(self, node: str) -> list[str]:

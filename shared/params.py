@@ -131,6 +131,8 @@ def update(current: P, changes: dict[str, Any]) -> P:
         d = defs[name]
         if d.type == "float" and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
+        elif d.type == "int" and isinstance(value, float) and value.is_integer():
+            value = int(value)  # a whole float for an integer (MAVLink's PARAM_SET carries floats)
         trial = dict(merged)
         trial[name] = value
         try:

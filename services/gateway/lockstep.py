@@ -17,6 +17,7 @@ Per simulation step::
 
 from __future__ import annotations
 
+import struct
 from typing import Any
 
 from deckland.shared.messages import AutopilotCommand, VelocityCommand
@@ -102,9 +103,18 @@ class LockstepGateway:
                                                              m.vn_mps, m.ve_mps, m.vd_mps, 0.0, 0.0, m.ad_mps2,
                                                              m.yaw_rad, 0.0)
                 self.setpoints_applied += 1
+                if getattr(self.autopilot, "scripting", None) is not None:  # its Lua scripts see the message too
+                    self.autopilot.received(ap.MSG_ID_SET_POSITION_TARGET_LOCAL_NED, self.core.source_system,
+                                            self.core.source_component, self._setpoint_payload(m))
             elif isinstance(m, SendParamRequestRead):
                 self._pending.extend(self._param(m.name))
         return out
+
+    def _setpoint_payload(self, m: SendSetpoint) -> bytes:
+        """SET_POSITION_TARGET_LOCAL_NED's MAVLink payload (wire order) as the gateway's adapter sends it."""
+        return struct.pack("<I11fHBBB", int(getattr(self.autopilot, "time_boot_ms", 0)) & 0xFFFFFFFF, 0.0, 0.0, 0.0,
+                           m.vn_mps, m.ve_mps, m.vd_mps, 0.0, 0.0, m.ad_mps2, m.yaw_rad, 0.0, m.type_mask, AP_SYSID,
+                           AP_COMPID, ap.MAV_FRAME_LOCAL_NED)
 
     def _param(self, name: str) -> list[AutopilotEvent]:
         """PARAM_REQUEST_READ by name -> PARAM_VALUE from the model's ArduCopter parameters (``ap_params``, as the

@@ -62,6 +62,8 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("PSC_JERK_XY", REAL32, field="jerk_xy_mps3"),
     ParamSpec("PSC_JERK_Z", REAL32, field="jerk_z_mps3"),
     ParamSpec("RTL_ALT", INT32, field="rtl_alt_m", scale=100.0),
+    ParamSpec("SCR_ENABLE", INT8, field="scr_enable"),
+    ParamSpec("SYSID_MYGCS", INT16, field="sysid_mygcs"),
     ParamSpec("WPNAV_ACCEL", REAL32, field="accel_xy_mps2", scale=100.0),
     ParamSpec("WPNAV_ACCEL_Z", REAL32, field="accel_z_mps2", scale=100.0),
     ParamSpec("WPNAV_SPEED", REAL32, field="wpnav_speed_mps", scale=100.0),
@@ -120,7 +122,6 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("PSC_VELZ_P", REAL32, 5.0),
     ParamSpec("RTL_SPEED", INT16, 0.0),
     ParamSpec("SCHED_LOOP_RATE", INT16, 400.0),
-    ParamSpec("SYSID_MYGCS", INT16, 255.0),
     ParamSpec("SYSID_THISMAV", INT16, 1.0),
     ParamSpec("TKOFF_SLEW_TIME", REAL32, 2.0),
     ParamSpec("WP_YAW_BEHAVIOR", INT8, 2.0),
@@ -186,6 +187,8 @@ class ParamStore:
                 m = max(float(lo), m)
             if hi is not None:
                 m = min(float(hi), m)
+            if isinstance(getattr(params, s.field), int):  # an Int field (SCR_ENABLE, SYSID_MYGCS): whole
+                m = float(math.floor(m))
             self.overrides[s.field] = m
         return i, s.name, v, s.mav_type
 

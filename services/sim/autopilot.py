@@ -224,6 +224,8 @@ class ArduCopterModel:
         self.ignored_setpoints = 0
         self.accepted_setpoints = 0
         self.commands = Commands()
+        #: the Lua scripts (SCR_ENABLE 1; services/sim/scripting.py), run every step before the flight mode
+        self.scripting: Any = None
         # clock
         self._t = 0.0
         # navigation state (autopilot local NED), set by update()
@@ -374,12 +376,21 @@ class ArduCopterModel:
             ok = False
         if ok and not (type_mask & _YAW_RATE) and not math.isfinite(yaw_rate):
             ok = False
-        if not ok or (self.land_complete and not self._takeoff_pending()):
+        if not ok or self.land_complete:  # on the ground (also spooling for a takeoff): ignored
             self.ignored_setpoints += 1
             return
-        if self.land_complete:  # spooling for takeoff: still on the ground, ignore
-            self.ignored_setpoints += 1
-            return
+        if not (type_mask & _YAW):
+            yaw_mode = "fixed"
+        elif not (type_mask & _YAW_RATE):
+            yaw_mode = "rate"
+        else:
+            yaw_mode = "look_ahead"
+        self._set_velaccel(vx, vy, vz, (afx, afy, afz) if use_acc else _ZERO3, yaw_mode, yaw, yaw_rate)
+        self.accepted_setpoints += 1
+
+    def _set_velaccel(self, vx: float, vy: float, vz: float, acc: tuple[float, float, float], yaw_mode: str,
+                      yaw: float, yaw_rate: float) -> None:
+        """ModeGuided::set_velaccel: the velocity (limited to WPNAV_SPEED / _UP / _DN) and acceleration target."""
         p = self.p
         vh = math.hypot(vx, vy)
         if vh > p.wpnav_speed_mps:
@@ -389,16 +400,30 @@ class ArduCopterModel:
             self._submode = "velocity"
             self._takeoff_climbing = False
         self._sp_vel = (vx, vy, vz)
-        self._sp_acc = (afx, afy, afz) if use_acc else _ZERO3
+        self._sp_acc = acc
         self._sp_time = self._t
         self._timed_out = False
-        if not (type_mask & _YAW):
-            self._sp_yaw_mode, self._sp_yaw = "fixed", yaw
-        elif not (type_mask & _YAW_RATE):
-            self._sp_yaw_mode, self._sp_yaw_rate = "rate", yaw_rate
-        else:
-            self._sp_yaw_mode = "look_ahead"
-        self.accepted_setpoints += 1
+        self._sp_yaw_mode = yaw_mode
+        if yaw_mode == "fixed":
+            self._sp_yaw = yaw
+        elif yaw_mode == "rate":
+            self._sp_yaw_rate = yaw_rate
+
+    def script_set_velaccel(self, vn: float, ve: float, vd: float, an: float, ae: float, ad: float,
+                            yaw_rad: float | None) -> bool:
+        """A Lua script's ``vehicle:set_target_velaccel_NED`` (Copter::set_target_velaccel_NED): refused outside
+        GUIDED, on the ground and for non-finite values; ``yaw_rad`` None keeps the mask's default (look ahead)."""
+        vals = (vn, ve, vd, an, ae, ad, 0.0 if yaw_rad is None else yaw_rad)
+        if self.custom_mode != GUIDED or self.land_complete or not all(math.isfinite(v) for v in vals):
+            return False
+        self._set_velaccel(vn, ve, vd, (an, ae, ad), "look_ahead" if yaw_rad is None else "fixed",
+                           0.0 if yaw_rad is None else yaw_rad, 0.0)
+        return True
+
+    def received(self, msgid: int, sysid: int, compid: int, payload: bytes) -> None:
+        """A MAVLink message as received (after ArduPilot handled it): to the Lua scripts that registered it."""
+        if self.scripting is not None:
+            self.scripting.received(msgid, sysid, compid, payload, self.time_boot_ms)
 
     def _takeoff_pending(self) -> bool:
         return self.custom_mode == GUIDED and self._submode == "takeoff"
@@ -489,6 +514,8 @@ class ArduCopterModel:
         self.roll, self.pitch, self.yaw = roll, pitch, yaw
         self.pr, self.qr, self.rr = p_radps, q_radps, r_radps
         self._ad_meas = ad_meas
+        if self.scripting is not None:
+            self.scripting.tick(self.time_boot_ms)
         c = self.commands
         if not self.armed:
             c.thrust_n = c.tau_x = c.tau_y = c.tau_z = 0.0

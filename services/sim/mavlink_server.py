@@ -116,6 +116,7 @@ class Autopilot(Protocol):
     def position_target(self) -> dict | None: ...
     def pop_statustexts(self) -> list[tuple[int, str]]: ...
     def param_set(self, name: str, value: float) -> tuple[int, str, float, int] | None: ...
+    def received(self, msgid: int, sysid: int, compid: int, payload: bytes) -> None: ...
 
 
 class _Client(TcpClient):
@@ -209,6 +210,7 @@ class MavlinkServer(SelectorTcpServer):
                 continue
             self.counters["mavlink_rx"] += 1
             try:
+                self._to_scripts(msg)
                 self._handle(c, msg)
             except (ValueError, TypeError, OverflowError) as exc:  # a malformed field; never fatal
                 self.counters["mavlink_rejected"] += 1
@@ -217,6 +219,11 @@ class MavlinkServer(SelectorTcpServer):
         c.rx_errors_seen = c.mav.total_receive_errors
         self._send_statustexts()
         self._flush_all()
+
+    def _to_scripts(self, msg: Any) -> None:
+        """Every message received goes to the Lua scripts first (GCS_MAVLINK::packetReceived -> AP_Scripting)."""
+        if getattr(self.autopilot, "scripting", None) is not None:  # skip the packing when no script runs
+            self.autopilot.received(msg.get_msgId(), msg.get_srcSystem(), msg.get_srcComponent(), msg.get_payload())
 
     def _log_bad(self, text: str) -> None:
         now = time.monotonic()

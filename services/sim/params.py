@@ -125,6 +125,10 @@ class SimParams(Params, kw_only=True):
     disarm_delay_s: Annotated[float, Float("s", 0.0, 127.0,
                                            "DISARM_DELAY: auto-disarm after this long landed and armed (0 = off)")] = 10.0
     rtl_alt_m: Annotated[float, Float("m", 1.0, 300.0, "RTL_ALT: return altitude above home")] = 15.0
+    sysid_mygcs: Annotated[int, Int("1", 1, 255, "SYSID_MYGCS: the ground station the GCS failsafe and deckland's guard "
+                                    "script watch (deckland's vehicles: the gateway, 1; ArduPilot's default 255)")] = 255
+    scr_enable: Annotated[int, Int("1", 0, 1, "SCR_ENABLE: 1 runs deckland's Lua scripts at boot (deckland_guard.lua: "
+                                   "climbs when the companion's setpoints stop; services/sim/scripting.py)")] = 0
     arming_check_position: Annotated[bool, Bool("Refuse to arm in GUIDED/LOITER/RTL/LAND/BRAKE before a position estimate")] = True
     prearm_ok_after_s: Annotated[float, Float("s", 0.0, 120.0,
                                               "Boot time before which arming fails 'Arm: Gyros inconsistent' (SITL: 24 s)")] = 0.0

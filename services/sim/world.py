@@ -135,6 +135,10 @@ class World:
         self.autopilot = ArduCopterModel(p, mass_kg=p.mass_kg, thrust_max_n=self.body.thrust_max_n,
                                          inertia=(p.inertia_xx_kgm2, p.inertia_yy_kgm2, p.inertia_zz_kgm2),
                                          prearm_ok_after_s=p.prearm_ok_after_s, takeoff_spool_s=p.takeoff_spool_s)
+        if p.scr_enable and not external_autopilot:  # ArduPilot SITL runs its own scripts (deckland sil copies them)
+            from .scripting import LuaScripting, package_scripts
+
+            self.autopilot.scripting = LuaScripting(self.autopilot, package_scripts())
         self.contact: ContactEvent | None = None
         self.contacts: list[ContactEvent] = []
         # deck state (updated every step)
