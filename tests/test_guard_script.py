@@ -132,10 +132,9 @@ def test_the_message_structure_is_ardupilots():
 def test_the_sil_emulation_runs_the_guard_over_real_mavlink(tmp_path):
     """A GCS over TCP (pymavlink, sysid 255 = SYSID_MYGCS here): its setpoints keep the guard quiet; when they stop,
     the vehicle climbs on its own and says why."""
+    from deckland.services.sim.world import World
     from test_sim_mavlink import GUIDED as G
     from test_sim_mavlink import Running, _arm_guided, _climb, recv, velocity
-
-    from deckland.services.sim.world import World
 
     w = World(update(SimParams(), {"scr_enable": 1, "sysid_mygcs": 255, "guided_timeout_s": 1.0}), seed=1)
     r = Running(w, speed=3.0)
