@@ -701,3 +701,44 @@ def test_crest_guard_keeps_a_sea_state_6_crest_off_the_vehicle():
     off = load(ControllerParams, {**AT_FEET, "crest_clearance_m": 0.0})
     assert _descend_over_heave(off, 4.5, 9.0) < 0.0  # the deck passes through the vehicle's height
     assert _descend_over_heave(load(ControllerParams, AT_FEET), 4.5, 9.0) > 1.0  # 1.39 m measured
+
+
+def test_lost_deck_climbs_to_the_fsms_height_above_the_last_mean_deck_and_never_descends():
+    """The deck data goes with the FSM in FAILSAFE asking for 6 m: the controller climbs at deck_loss_climb_mps to
+    6 m above the deck's last known mean (not only holding, while the crests rise toward it), the last 0.3 m on
+    its PID; a FAILSAFE height below the vehicle changes nothing (never descends); 0 (thesis-2019) only holds."""
+    for rate in (2.0, 0.0):
+        ctl = Controller(load(ControllerParams, {**AT_FEET, "deck_loss_climb_mps": rate}))
+        veh, vvel = [0.0, 0.0, -4.0], [0.0, 0.0, 0.0]
+        dk0 = DeckState(**{**msgspec_dict(deck(T0)), "mean_down_m": 0.5})  # the last deck: 0.5 m below its mean
+        f_kw = dict(state="FAILSAFE", height_ref_m=6.0, descent_rate_mps=0.0)
+        ctl.step(ControllerInputs(fsm=fsm(T0, **f_kw), deck=dk0, rtk=rtk(T0, veh, vvel),
+                                  odometry=odo(T0, veh, vvel)), T0)
+        cmds = []
+        for k in range(1, 100):
+            now = T0 + 0.04 * k
+            c = ctl.step(ControllerInputs(fsm=fsm(now, **f_kw), deck=None, rtk=rtk(now, veh, vvel),
+                                          odometry=odo(now, veh, vvel)), now)
+            cmds.append(c)
+            veh[2] += c.vd_mps * 0.04
+        assert all(c.vd_mps <= 0.0 for c in cmds) and "deck lost" in ctl.mode
+        if rate:
+            assert min(c.vd_mps for c in cmds) == pytest.approx(-rate)
+            assert veh[2] == pytest.approx(0.5 - 6.0, abs=0.1)  # 6 m above the last mean deck
+        else:
+            assert veh[2] == pytest.approx(-4.0, abs=0.01)
+    ctl = Controller(load(ControllerParams, AT_FEET))
+    veh = [0.0, 0.0, -9.0]
+    ctl.step(ControllerInputs(fsm=fsm(T0, height_ref_m=6.0), deck=deck(T0), rtk=rtk(T0, veh, (0, 0, 0)),
+                              odometry=odo(T0, veh, (0, 0, 0))), T0)
+    for k in range(1, 50):
+        now = T0 + 0.04 * k
+        c = ctl.step(ControllerInputs(fsm=fsm(now, height_ref_m=6.0), deck=None, rtk=rtk(now, veh, (0, 0, 0)),
+                                      odometry=odo(now, veh, (0, 0, 0))), now)
+        assert c.vd_mps == pytest.approx(0.0, abs=0.05)  # 9 m up, above 6 m over the mean: holds
+
+
+def msgspec_dict(m):
+    import msgspec
+
+    return msgspec.structs.asdict(m)

@@ -1353,3 +1353,31 @@ def test_descent_brakes_to_the_final_rate_by_the_small_cylinders_top():
     assert [m.descent_rate_mps for m in msgs if m.descent_rate_mps > 0.0][-1] == pytest.approx(p.final_descent_rate_mps)
     unbraked = _descent_msgs(FsmParams(descent_brake_mps2=0.0))
     assert [m.descent_rate_mps for m in unbraked if m.descent_rate_mps > 0.0][-1] == pytest.approx(p.descent_rate_mps)
+
+
+@pytest.mark.parametrize("fault", ["deck_stale", "vehicle_stale"])
+def test_failsafe_holds_the_heaves_crests_below_the_small_cylinders_top(fault):
+    """A rough deck (sigma 0.71 m): FAILSAFE climbs at failsafe_climb_rate_mps to the small cylinder's top plus
+    failsafe_heave_sigmas of the last healthy deck's heave, also once the deck data went (the crests still rise);
+    failsafe_heave_sigmas 0 (thesis-2019) holds at the top itself."""
+    for sigmas in (2.5, 0.0):
+        r = Run(FsmParams(failsafe_heave_sigmas=sigmas), heave_amp_m=1.0, heave_period_s=8.0)
+        r.to_hover()
+        r.send("land")
+        r.until(in_state(State.FINAL), 90, "FINAL")
+        sigma = deck_heave_sigma_m(r.fsm._deck_seen)
+        assert sigma is not None and sigma > 0.6
+        setattr(r.w, "deck_ok" if fault == "deck_stale" else "vehicle_ok", False)
+        r.tick()
+        assert r.state() == State.FAILSAFE
+        want = r.p.small_cylinder_top_m + sigmas * sigma
+        assert r.fsm.failsafe_height_m() == pytest.approx(want, abs=0.05)
+        t0, ref0 = r.w.t, r.fsm._ref_m
+        r.run(0.5)
+        if sigmas:  # ramping at failsafe_climb_rate_mps (2 m/s), not climb_rate_mps (1 m/s)
+            assert ref0 < want - 1.0
+            assert (r.fsm._ref_m - ref0) / (r.w.t - t0) == pytest.approx(r.p.failsafe_climb_rate_mps, rel=0.1)
+        r.run(10.0)
+        refs = [m.height_ref_m for m in r.msgs if m.state == "FAILSAFE"]
+        assert max(refs) == pytest.approx(max(want, ref0), abs=0.05)
+        assert all(ref >= r.p.small_cylinder_top_m - 1e-9 for ref in refs)

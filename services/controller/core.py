@@ -17,8 +17,9 @@ Control laws (thesis sec 4.2 with its fixes):
 - touchdown: ``vd = deck vd + descent_rate`` (relative descent), horizontal tracking continues.
 
 Safety (checked every step): FSM stale -> hold the current height above the deck, never descend relative to it;
-deck stale/invalid -> hold the absolute altitude, follow the deck's last velocity for ``deck_loss_follow_s``, never
-descend; no fresh vehicle position -> zero velocity; FSM not engaged (or never heard) -> ``engaged=False``, zeros.
+deck stale/invalid -> hold the absolute altitude (``deck_loss_climb_mps``: climbing to the FSM's height above the
+deck's last known mean), follow the deck's last velocity for ``deck_loss_follow_s``, never descend; no fresh vehicle
+position -> zero velocity; FSM not engaged (or never heard) -> ``engaged=False``, zeros.
 """
 
 from __future__ import annotations
@@ -160,6 +161,10 @@ def crest_down(deck: DeckState, age_s: float, horizon_s: float, down_now: float)
     for k in range(max(int(age_s / step), 0), k1 + 1):
         top = min(top, fc[k])
     return top
+
+
+#: after losing the deck, the climb to the FSM's height is at ``deck_loss_climb_mps`` until this close, then the PID's
+DECK_LOSS_PID_BAND_M = 0.3
 
 
 def _hypot(x: float, y: float) -> float:
@@ -359,6 +364,10 @@ class Controller:
                 deck_down_raw = None
             if self._deck_hold_down is None:
                 self._deck_hold_down = veh.d
+            if p.deck_loss_climb_mps > 0.0 and lost is not None and fsm_fresh:
+                # the crests keep rising toward a vehicle that only holds: climb to the FSM's height (FAILSAFE: clear
+                # of them) above the last known mean deck, never lower than it is
+                self._deck_hold_down = min(self._deck_hold_down, lost.mean_down_m - last.height_ref_m)
 
         # ---------------- vertical reference
         touchdown = False
@@ -429,6 +438,8 @@ class Controller:
                 if lo <= hi:
                     vd_lo, vd_hi = lo, hi
             vd, _ = self.alt.step(p, err_z, ff_z - veh.vd, ff_z, dt, vd_lo, vd_hi)
+            if self._deck_hold_down is not None and p.deck_loss_climb_mps > 0.0 and err_z < -DECK_LOSS_PID_BAND_M:
+                vd = min(vd, max(-p.deck_loss_climb_mps, safe_lo))  # the crests rise faster than the shaped PID climbs
             self.mode = "track" if not flags else "hold: " + ", ".join(flags)
 
         if (deck_accel > 0.0 and vd >= safe_hi) or (deck_accel < 0.0 and vd <= safe_lo):

@@ -319,6 +319,7 @@ class LandingFsm:
         self._odo_offset_down_m: float | None = None
         self._last_height: tuple[float, float] | None = None  # (time, height) for a closing-speed fallback
         self._deck_seen: DeckState | None = None  # the fresh deck estimate of this tick (None: not healthy)
+        self._deck_last_good: DeckState | None = None  # the last healthy one (how much the deck heaves, once lost)
         self._out_cmds: list[AutopilotCommand] = []
         self._out_results: list[CommandResult] = []
         self._out_transitions: list[Transition] = []
@@ -665,6 +666,8 @@ class LandingFsm:
         self._size_to_vehicle(inputs.autopilot_params)
         deck_fresh = inputs.deck if self.health.deck_ok else None
         self._deck_seen = deck_fresh
+        if deck_fresh is not None:
+            self._deck_last_good = deck_fresh
         if isinstance(self.policy, PredictivePermission):
             g = self.geo
             veh_vd = (g.closing_mps + deck_fresh.vd_mps) if (deck_fresh is not None and g.closing_mps is not None) \
@@ -1133,16 +1136,22 @@ class LandingFsm:
                 self._go(State.FAILSAFE, f"{why}; {hl.why()}", now)
 
     # FAILSAFE
+    def failsafe_height_m(self) -> float:
+        """FAILSAFE's least height: the small cylinder's top, ``failsafe_heave_sigmas`` of the last healthy deck's
+        heave above it (the hold is over the mean deck; the crests rise that far toward it)."""
+        sigma = deck_heave_sigma_m(self._deck_last_good)
+        return self.p.small_cylinder_top_m + self.p.failsafe_heave_sigmas * (sigma or 0.0)
+
     def _activate_failsafe(self, from_state: State, now: float) -> None:
         self.land_requested = False
         h = self.geo.safety_height_m
-        self._target_m = max(self.p.small_cylinder_top_m, self._ref_m, h if h is not None else 0.0)
+        self._target_m = max(self.failsafe_height_m(), self._ref_m, h if h is not None else 0.0)
         self._climb_from_vehicle()
 
     def _active_failsafe(self, now: float, dt: float, elapsed: float) -> None:
         p, hl = self.p, self.health
         self._filtered = self._airborne()
-        self._ramp(self._target_m, dt, self.descent_rate_mps, p.climb_rate_mps)
+        self._ramp(self._target_m, dt, self.descent_rate_mps, p.failsafe_climb_rate_mps)
         ok_s = self._timer("healthy", hl.flight_ok, dt)
         if hl.flight_ok and ok_s >= p.failsafe_recover_s:
             self._go(State.HOVER, f"data healthy for {p.failsafe_recover_s:g} s: land again to land", now)

@@ -82,7 +82,15 @@ class FsmParams(Params, kw_only=True):
     rough_heave_sigma_m: Annotated[float, Float("m", 0.0, 10.0,
                                                 "Deck heave sigma from which the push uses touchdown_descent_mps")] = 0.25
     climb_rate_mps: Annotated[float, Float("m/s", 0.1, 4.0,
-                                           "Rate at which the reference is raised (HOVER, ABORT, FAILSAFE)")] = 1.0
+                                           "Rate at which the reference is raised (HOVER, ABORT)")] = 1.0
+    failsafe_climb_rate_mps: Annotated[float, Float("m/s", 0.1, 4.0,
+                                                    "FAILSAFE: rate at which the reference is raised (faster than a "
+                                                    "sea-state-5 crest rises, ~1.5 m/s; thesis-2019: climb_rate_mps)")] = 2.0
+    failsafe_heave_sigmas: Annotated[float, Float("1", 0.0, 5.0,
+                                                  "FAILSAFE holds this many of the deck's heave sigmas above the small "
+                                                  "cylinder's top (over the mean deck, or its last known mean when the "
+                                                  "deck data went: the crests still rise toward the vehicle; 0: at the "
+                                                  "top, as the thesis)")] = 2.5
 
     # ---------------------------------------------------------------- timers (thesis sec 5.4.3)
     outside_large_timeout_s: Annotated[float, Float("s", 0.1, 30.0,
