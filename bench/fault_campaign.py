@@ -6,11 +6,14 @@ worst height, distance and time. Prints markdown; no assertions (tests/test_faul
 ``--seeds A-B`` flies the campaign (or the cases of ``--states``) on every seed from A to B and prints, instead of
 the table, how many cases broke a rule and how far the vehicle sank below its height at the fault (one seed puts
 each fault at one phase of the deck's heave; at sea state 5 the phase decides most of it). ``--fsm key=value``
-(repeatable) sets an fsm parameter on the default profile, to compare a rule with and without:
+(repeatable) sets an fsm parameter on the default profile, ``--set table.key=value`` one of any table (``sim``,
+``controller``, ...), to compare a rule with and without:
 
     .venv/bin/python bench/fault_campaign.py --sea-state 5 --wind 8 --seeds 1-40 --states FINAL
     .venv/bin/python bench/fault_campaign.py --sea-state 5 --wind 8 --seeds 1-40 --states FINAL \\
         --fsm descent_rate_mps=1.0 --fsm final_descent_rate_mps=0.3 --fsm descent_brake_mps2=0
+    .venv/bin/python bench/fault_campaign.py --sea-state 5 --wind 8 --seeds 1-40 --states TOUCHDOWN \
+        --set sim.scr_enable=0 --set controller.deck_loss_climb_mps=0 --fsm failsafe_heave_sigmas=0
 """
 
 from __future__ import annotations
@@ -43,6 +46,14 @@ def _fsm_overrides(pairs: list[str]) -> dict[str, Any]:
         except tomllib.TOMLDecodeError:
             out[key] = value
     return out
+
+
+def _apply_sets(prof: dict[str, Any], pairs: list[str]) -> None:
+    for kv in pairs:
+        table, dot, rest = kv.partition(".")
+        if not dot or "=" not in rest:
+            raise SystemExit(f"--set wants table.key=value, got {kv!r}")
+        prof.setdefault(table, {}).update(_fsm_overrides([rest]))
 
 
 def _table(prof: dict[str, Any], cases: list[Fault], a: argparse.Namespace) -> None:
@@ -78,7 +89,7 @@ def _over_seeds(prof: dict[str, Any], cases: list[Fault], seeds: list[int], a: a
                    if r.height_at_fault_m is not None and r.min_height_unhealthy_m is not None)
     touch = sum(1 for r in reports if r.contact_outcome not in (None, "landed"))
     print(f"wind {a.wind:g} m/s, sea state {a.sea_state}, seeds {seeds[0]}-{seeds[-1]}, {len(cases)} cases each, "
-          f"fsm overrides {a.fsm or 'none'}")
+          f"overrides {[*a.fsm, *a.set] or 'none'}")
     print(f"  {len(reports)} cases: {broken} broke a rule, {touch} touched down off the deck or hard")
     if lows and sinks:
         print(f"  lowest height on unhealthy data: min {lows[0]:.2f} m, 5th percentile {lows[len(lows) // 20]:.2f} m, "
@@ -96,9 +107,11 @@ def main() -> int:
     ap.add_argument("--seeds", default=None, help="A-B: every seed from A to B, a summary instead of the table")
     ap.add_argument("--states", default=None, help="only the cases in these states (comma-separated, e.g. FINAL)")
     ap.add_argument("--fsm", action="append", default=[], help="key=value: an fsm parameter (repeatable)")
+    ap.add_argument("--set", action="append", default=[], help="table.key=value: any profile table's (repeatable)")
     a = ap.parse_args()
     prof = copy.deepcopy(load_profile("default"))
     prof.setdefault("fsm", {}).update(_fsm_overrides(a.fsm))
+    _apply_sets(prof, a.set)
     states = set(a.states.split(",")) if a.states else None
     cases = [f for f in CAMPAIGN if states is None or f.in_state in states]
     if not cases:

@@ -100,7 +100,7 @@ class Lockstep:
         self.stopped: set[str] = set()  # of those, the ones stopped (SIGSTOP: state kept, input waits)
         self.stopped_s: dict[str, float] = {}  # when each was stopped (sim time)
         self._relay_names = {"vehicle": f"rtk-relay:{VEHICLE}", "platform": "rtk-relay:platform"}
-        self._all_alive = dict.fromkeys(g.NODE_BY_NAME["fsm"].watches, True)
+        self._all_alive = dict.fromkeys(g.watched("fsm", VEHICLE), True)
         # the topics, on an in-process bus with the services' contract; each core subscribes and publishes what
         # its node declares in the graph (tests/test_graph.py holds the wiring to deckland.shared.graph)
         bus = self.bus = LocalBus()

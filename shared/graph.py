@@ -231,7 +231,8 @@ class Node:
     doc: str
     records_all: bool = False
     airborne_ok: bool = True  # may run on the BeagleBone (no viser, mcap, scipy, matplotlib)
-    watches: tuple[str, ...] = ()  # services (same vehicle scope) whose liveliness it acts on
+    #: the instances (their labels, ``{vehicle}`` filled) whose liveliness it acts on: :func:`watched`
+    watches: tuple[str, ...] = ()
 
 
 NODES: tuple[Node, ...] = (
@@ -250,7 +251,9 @@ NODES: tuple[Node, ...] = (
          (DECK_STATE, RTK_SOLUTION, AUTOPILOT_ODOMETRY, AUTOPILOT_STATUS, FSM_COMMAND, AUTOPILOT_COMMAND_RESULT,
           AUTOPILOT_PARAMS),
          (FSM_STATE, AUTOPILOT_COMMAND, FSM_COMMAND_RESULT), 50.0, "landing state machine and land permission",
-         watches=("controller", "mavlink-gateway")),
+         # a killed producer of its data (the RTK relays, the estimator) or actor (controller, gateway) loses its
+         # token at once: FAILSAFE without waiting for the data to go stale (0.5-1 s at a heaving deck)
+         watches=("controller", "mavlink-gateway", "rtk-relay:{vehicle}", "rtk-relay:platform", "platform-estimator")),
     Node("mavlink-gateway", "deckland.services.gateway.service", "{vehicle}", (AUTOPILOT_COMMAND, VELOCITY_COMMAND),
          (AUTOPILOT_ODOMETRY, AUTOPILOT_STATUS, AUTOPILOT_COMMAND_RESULT, AUTOPILOT_PARAMS), 50.0,
          "ArduPilot's GUIDED interface over MAVLink",
@@ -357,6 +360,17 @@ def instances_for(target: TargetName, *, include: Iterable[str] = ("ui", "record
 
 def label_of(inst: Instance, values: Mapping[str, str]) -> str:
     return _fill(inst.label, values, inst.label)
+
+
+def watched(node: str, vehicle: str) -> dict[str, tuple[str, str]]:
+    """What ``node`` watches (:attr:`Node.watches`): instance label -> (scope, service) of its liveliness token."""
+    values = {"vehicle": vehicle, "rover": vehicle, "scope": vehicle}
+    out: dict[str, tuple[str, str]] = {}
+    for label in NODE_BY_NAME[node].watches:
+        inst = next(i for i in INSTANCES if i.label == label)
+        scope = _fill(inst.scope or NODE_BY_NAME[inst.node].scope, values, label)
+        out[_fill(label, values, label)] = (scope, inst.node)
+    return out
 
 
 def alive_name(inst: Instance, values: Mapping[str, str]) -> str:

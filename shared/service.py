@@ -119,34 +119,41 @@ class Queue(Generic[T]):
 class AliveWatch:
     """Which of some services are alive: holding their liveliness token *and* heard from (their 1 Hz Health)
     within ``heartbeat_timeout_s``. The token goes at once when a process dies; the heartbeat catches one that is
-    stopped or hung (its token lives on until zenoh's lease expires). Updated from zenoh's threads."""
+    stopped or hung (its token lives on until zenoh's lease expires). Updated from zenoh's threads.
 
-    def __init__(self, scope: str, services: tuple[str, ...], heartbeat_timeout_s: float = 2.5) -> None:
-        self.scope = scope
+    ``peers``: name -> (scope, service) of each one watched (:func:`deckland.shared.graph.watched`), or a tuple of
+    service names in ``scope``."""
+
+    def __init__(self, scope: str, peers: tuple[str, ...] | dict[str, tuple[str, str]],
+                 heartbeat_timeout_s: float = 2.5) -> None:
+        self.peers = peers if isinstance(peers, dict) else {n: (scope, n) for n in peers}
+        self.scopes = tuple(dict.fromkeys(sc for sc, _ in self.peers.values()))
+        self._names = {key: name for name, key in self.peers.items()}
         self.heartbeat_timeout_s = heartbeat_timeout_s
-        self._alive = dict.fromkeys(services, False)
+        self._alive = dict.fromkeys(self.peers, False)
         self._seen: set[str] = set()
-        self._heard_s = dict.fromkeys(services, -float("inf"))
+        self._heard_s = dict.fromkeys(self.peers, -float("inf"))
         self._lock = threading.Lock()
         self.losses = collections.Counter[str]()
 
     def _on_sample(self, sample: Any) -> None:
-        parsed = keys.parse_alive(str(sample.key_expr))
-        if parsed is None or parsed[0] != self.scope or parsed[1] not in self._alive:
+        name = self._names.get(keys.parse_alive(str(sample.key_expr)) or ("", ""))
+        if name is None:
             return
         up = str(sample.kind).endswith("PUT")
         with self._lock:
-            if self._alive[parsed[1]] and not up:
-                self.losses[parsed[1]] += 1
-            self._alive[parsed[1]] = up
+            if self._alive[name] and not up:
+                self.losses[name] += 1
+            self._alive[name] = up
             if up:
-                self._seen.add(parsed[1])
-                self._heard_s[parsed[1]] = time.time()  # a new token counts as a sign of life
+                self._seen.add(name)
+                self._heard_s[name] = time.time()  # a new token counts as a sign of life
 
     def _on_health(self, msg: Health, recv_s: float) -> None:
-        if msg.scope == self.scope and msg.service in self._heard_s:
+        name = self._names.get((msg.scope, msg.service))
+        if name is not None:
             with self._lock:
-                self._heard_s[msg.service] = recv_s
+                self._heard_s[name] = recv_s
 
     def snapshot(self, now: float | None = None) -> dict[str, bool]:
         now = time.time() if now is None else now
@@ -260,14 +267,14 @@ class Service:
         self._zenoh_objects.append(sub)
         return q
 
-    def watch_alive(self, scope: str, services: tuple[str, ...], heartbeat_timeout_s: float = 2.5) -> AliveWatch:
-        """Follow ``services`` in ``scope``: their liveliness tokens (a process that dies loses its token at once)
-        and their Health heartbeats (a stopped or hung one goes quiet)."""
-        watch = AliveWatch(scope, services, heartbeat_timeout_s)
-        self._zenoh_objects.append(self.session.liveliness().declare_subscriber(
-            f"{graph.ROOT}/{keys.check_segment(scope)}/alive/*", watch._on_sample,
-            history=True))
-        self.subscribe(graph.HEALTH, watch._on_health, scope=scope, service=graph.ANY)
+    def watch_alive(self, peers: dict[str, tuple[str, str]], heartbeat_timeout_s: float = 2.5) -> AliveWatch:
+        """Follow ``peers`` (name -> (scope, service), :func:`graph.watched`): their liveliness tokens (a process
+        that dies loses its token at once) and their Health heartbeats (a stopped or hung one goes quiet)."""
+        watch = AliveWatch("", peers, heartbeat_timeout_s)
+        for scope in watch.scopes:
+            self._zenoh_objects.append(self.session.liveliness().declare_subscriber(
+                f"{graph.ROOT}/{keys.check_segment(scope)}/alive/*", watch._on_sample, history=True))
+            self.subscribe(graph.HEALTH, watch._on_health, scope=scope, service=graph.ANY)
         return watch
 
     def publisher(self, topic: graph.Topic[T], **key_values: str) -> Publisher[T]:

@@ -11,6 +11,7 @@ import pytest
 from deckland.services.fsm.core import FsmInputs, LandingFsm, State
 from deckland.services.fsm.params import FsmParams
 from deckland.services.fsm.policies import deck_heave_sigma_m
+from deckland.shared import graph
 from deckland.shared.messages import (
     DECK_FORECAST_LEN,
     DECK_FORECAST_STEP_S,
@@ -940,12 +941,22 @@ def test_bad_params_are_refused_with_a_message():
 
 
 # ---------------------------------------------------------------------------------------------- liveliness
-@pytest.mark.parametrize("peer", ["controller", "mavlink-gateway"])
+WATCHED = tuple(graph.watched("fsm", "hexa1"))
+
+
+def test_the_fsm_watches_its_actors_and_the_producers_of_its_data():
+    assert set(WATCHED) == {"controller", "mavlink-gateway", "rtk-relay:hexa1", "rtk-relay:platform",
+                            "platform-estimator"}
+
+
+@pytest.mark.parametrize("peer", WATCHED)
 @pytest.mark.parametrize("during", [State.HOVER, State.DESCENT, State.FINAL, State.TOUCHDOWN])
-def test_a_dead_controller_or_gateway_is_failsafe_and_needs_a_new_land(peer, during):
+def test_a_dead_watched_service_is_failsafe_at_once_and_needs_a_new_land(peer, during):
+    """Its token goes with the process: FAILSAFE on the next tick, while its last data still look fresh (a dead
+    estimator's deck is 0.5 s from stale, the crests of a heaving deck rise 0.75 m meanwhile)."""
     p = FsmParams(touchdown_descent_mps=0.2, final_hold_s=0.5, permission_policy="thesis")
     r = Run(p)
-    r.w.peers = {"controller": True, "mavlink-gateway": True}
+    r.w.peers = dict.fromkeys(WATCHED, True)
     r.to_hover()
     if during != State.HOVER:
         r.send("land")

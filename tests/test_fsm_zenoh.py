@@ -9,7 +9,7 @@ import time
 
 import pytest
 from conftest import wait_for
-from deckland.shared import keys
+from deckland.shared import graph, keys
 from deckland.shared.codec import decode, encode
 from deckland.shared.messages import (
     AutopilotCommand,
@@ -42,8 +42,8 @@ class FakeWorld:
         self._sub = zs.declare_subscriber(keys.autopilot_command(V), self._on_cmd)
         self._pubs = {k: zs.declare_publisher(k) for k in (keys.platform_state(), keys.rtk_solution(V),
                                                             keys.autopilot_status(V), keys.autopilot_command_result(V))}
-        # the controller and the gateway the FSM watches (their liveliness tokens)
-        self.tokens = {n: zs.liveliness().declare_token(keys.alive(V, n)) for n in ("controller", "mavlink-gateway")}
+        # the services the FSM watches (their liveliness tokens): controller, gateway, the RTK relays, the estimator
+        self.tokens = {key: zs.liveliness().declare_token(keys.alive(*key)) for key in graph.watched("fsm", V).values()}
         self._thread = threading.Thread(target=self._loop, daemon=True)
 
     def _on_cmd(self, sample) -> None:
@@ -76,9 +76,9 @@ class FakeWorld:
             self._pubs[keys.platform_state()].put(encode(deck))
             self._pubs[keys.rtk_solution(V)].put(encode(veh))
             self._pubs[keys.autopilot_status(V)].put(encode(st))
-            for n in self.tokens:  # their heartbeats (the FSM's AliveWatch wants token and Health)
-                self.zs.put(keys.health(V, n), encode(Health(stamp_s=now, sample_time_s=now, service=n, scope=V,
-                                                            pid=1, uptime_s=1.0, status="ok")))
+            for sc, n in self.tokens:  # their heartbeats (the FSM's AliveWatch wants token and Health)
+                self.zs.put(keys.health(sc, n), encode(Health(stamp_s=now, sample_time_s=now, service=n, scope=sc,
+                                                             pid=1, uptime_s=1.0, status="ok")))
 
     def start(self) -> FakeWorld:
         self._thread.start()

@@ -31,10 +31,11 @@ TOUCHDOWN  [4] raw deck, ``touchdown`` set: the reference falls relative to the 
            hold/abort command or the timeout -> ABORT (climb). There *is* a way back (fix of "no way back").
 LANDED     on the deck after a landing, disarmed. Not engaged. ``takeoff`` allowed again.
 ABORT      go-around: climb at ``climb_rate_mps`` to the hover height, then HOVER (or FAILSAFE if data is unhealthy). If the land flag is still set, HOVER descends again.
-FAILSAFE   stale deck/vehicle data, RTK fix worse than ``min_fix``, lost autopilot link or autopilot not GUIDED, the
-           controller or the gateway not alive (liveliness):
-           never descend; reference = at least the small cylinder's top (and at least the height on entry), held over
-           the (predicted) deck. The land flag is cleared. Left only after everything has been healthy for
+FAILSAFE   stale deck/vehicle data, RTK fix worse than ``min_fix``, lost autopilot link or autopilot not GUIDED, a
+           watched service not alive (liveliness: controller, gateway, the RTK relays, the estimator):
+           never descend; reference = at least the small cylinder's top plus ``failsafe_heave_sigmas`` of the deck's
+           heave (and at least the height on entry), raised at ``failsafe_climb_rate_mps``, held over the
+           (predicted) deck. The land flag is cleared. Left only after everything has been healthy for
            ``failsafe_recover_s``, into HOVER; landing then needs a NEW land command.
 =========  ==================================================================================================
 
@@ -139,7 +140,7 @@ ON_GROUND = frozenset({State.IDLE, State.LANDED})
 DISARM_WATCHED = frozenset({State.HOVER, State.DESCENT, State.FINAL, State.TOUCHDOWN, State.ABORT, State.FAILSAFE})
 #: unhealthy data, link or mode -> FAILSAFE
 FLIGHT_WATCHED = frozenset({State.HOVER, State.DESCENT, State.FINAL})
-#: lost link or not GUIDED, or the controller or the gateway dead -> FAILSAFE (not during TOUCHDOWN's contact)
+#: lost link or not GUIDED, or a watched service dead -> FAILSAFE (not during TOUCHDOWN's contact)
 LINK_WATCHED = frozenset({State.TOUCHDOWN, State.ABORT})
 NEVER = -math.inf
 TOUCHDOWN_REF_FLOOR_M = -0.5  # the TOUCHDOWN reference keeps falling a little below the deck: press on it
@@ -235,7 +236,7 @@ class Health:
     armed: bool | None = None  # None: unknown (no fresh status)
     on_ground: bool = False  # autopilot landed_state == on_ground (fresh)
     in_air: bool = False  # autopilot landed_state == in_air (fresh)
-    peers_ok: bool = True  # the controller and the gateway are alive (liveliness)
+    peers_ok: bool = True  # every watched service is alive (liveliness; graph.watched)
     problems: list[str] = field(default_factory=list)
 
     @property

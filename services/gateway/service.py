@@ -120,7 +120,7 @@ class Gateway:
         self.params_pub = svc.publisher(graph.AUTOPILOT_PARAMS, vehicle=v)
         self.commands = svc.subscribe_queue(graph.AUTOPILOT_COMMAND, vehicle=v)
         self.velocity = svc.subscribe(graph.VELOCITY_COMMAND, vehicle=v)
-        self.peers = svc.watch_alive(v, graph.NODE_BY_NAME[SERVICE_NAME].watches)
+        self.peers = svc.watch_alive(graph.watched(SERVICE_NAME, v))
         svc.on_params(self.core.set_params)
         p: GatewayParams = svc.params
         key = load_signing_key(p.signing_key_file) if p.signing_key_file else None
