@@ -56,6 +56,10 @@ def field_target(vehicle: str = "hexa1") -> graph.Target:
 
 
 def compose_extra_args(node: str) -> list[str]:
+    if node == "sim":  # the emulated vehicle configured as deckland's vehicles are (as `deckland sil` does)
+        from deckland.sil import vehicle_param_args
+
+        return vehicle_param_args()
     if node == "recorder":
         return ["--output-dir", CONTAINER_LOG_DIR]
     if node == "groundstation":

@@ -194,3 +194,20 @@ def test_deploy_ardupilot_writes_the_sd_card_the_emulation_flies(tmp_path):
 
     assert parm(out / "deckland-vehicle.parm") == parm(repo / "deploy" / "ardupilot" / "deckland-vehicle.parm")
     assert parm(out / "deckland-vehicle.parm")["SCR_ENABLE"] == 1
+
+
+def test_the_guards_tunables_are_autopilot_parameters_a_gcs_can_set():
+    """DKG_STALE_MS, DKG_CLIMB_MPS, DKG_CLIMB_M, DKG_FOLLOW_S join the parameter table (PARAM_REQUEST_READ and
+    PARAM_SET reach them, as on ArduPilot); the script reads them every tick."""
+    m = flying_model()
+    got = {n: m.ap_params.get(n) for n in ("DKG_STALE_MS", "DKG_CLIMB_MPS", "DKG_CLIMB_M", "DKG_FOLLOW_S")}
+    assert {n: g[2] for n, g in got.items()} == {"DKG_STALE_MS": 500.0, "DKG_CLIMB_MPS": 2.0, "DKG_CLIMB_M": 5.0,
+                                                 "DKG_FOLLOW_S": 10.0}
+    assert m.param_set("DKG_CLIMB_M", 2.0) is not None and m.param_set("DKG_CLIMB_MPS", 1.0) is not None
+    run(m, 1.0, vel=(0.0, 0.0, 0.0))
+    d0 = m.d
+    run(m, 0.6)
+    assert m._sp_vel[2] == pytest.approx(-1.0)  # DKG_CLIMB_MPS
+    run(m, 6.0)
+    assert m._sp_vel[2] == 0.0 and d0 - m.d == pytest.approx(2.0, abs=0.1)  # DKG_CLIMB_M
+    assert not m.scripting.errors

@@ -3,10 +3,11 @@
 -- deckland flies ArduCopter in GUIDED with SET_POSITION_TARGET_LOCAL_NED from its mavlink-gateway (at least 20 Hz).
 -- If the gateway dies or stalls low over a heaving deck, ArduCopter flies the last setpoint for GUID_TIMEOUT and then
 -- holds its position: over the sea while the ship sails on, and the rising deck meets it. Nothing on the companion
--- computer can help then, so this script, on the autopilot, climbs away instead: CLIMB_MPS straight up for CLIMB_M,
--- keeping the horizontal velocity the vehicle had (the ship's, near the deck) for FOLLOW_S, its heading held, until
--- setpoints from the gateway come back (then it lets go at once). Setpoints from any other system (a GCS on the
--- forward) do not count: only SYSID_MYGCS, which deckland sets to the gateway.
+-- computer can help then, so this script, on the autopilot, climbs away instead: when no setpoint came for
+-- DKG_STALE_MS, DKG_CLIMB_MPS straight up for DKG_CLIMB_M, keeping the horizontal velocity it had (the ship's, near
+-- the deck) for DKG_FOLLOW_S, its heading held, until setpoints from the gateway come back (then it lets go at
+-- once). Setpoints from any other system (a GCS on the forward) do not count: only SYSID_MYGCS, which deckland sets
+-- to the gateway.
 --
 -- Install: copy to the autopilot's APM/scripts/ and set SCR_ENABLE 1 (deploy/ardupilot/deckland-vehicle.parm), reboot.
 -- deckland's emulation runs this very file (services/sim/scripting.py); tests/test_guard_script.py flies it.
@@ -14,11 +15,23 @@
 local GUIDED = 4
 local SET_POSITION_TARGET_LOCAL_NED = 84
 local PERIOD_MS = 50      -- 20 Hz, the gateway's minimum setpoint rate
-local STALE_MS = 500      -- ten missed setpoints; half of deckland's GUID_TIMEOUT (1 s)
-local CLIMB_MPS = 2.0     -- faster than the deck heaves up at sea state 5 (about 1.5 m/s at its peaks)
-local CLIMB_M = 5.0       -- above the height where the setpoints stopped: clear of a 2 m heave crest
-local FOLLOW_S = 10.0     -- keep the ship's velocity this long, then hover
 local SEV_WARNING, SEV_INFO = 4, 6
+
+-- the tunables, as autopilot parameters (DKG_*: a GCS shows and sets them; read every tick, so a change counts at once)
+local PARAM_TABLE_KEY = 86
+local DEFAULTS = {
+  {"STALE_MS", 500},      -- ten missed setpoints; half of deckland's GUID_TIMEOUT (1 s)
+  {"CLIMB_MPS", 2.0},     -- faster than the deck heaves up at sea state 5 (about 1.5 m/s at its peaks)
+  {"CLIMB_M", 5.0},       -- above the height where the setpoints stopped: clear of a 2 m heave crest
+  {"FOLLOW_S", 10.0},     -- keep the ship's velocity this long, then hover
+}
+assert(param:add_table(PARAM_TABLE_KEY, "DKG_", #DEFAULTS), "deckland guard: could not add the DKG_ parameters")
+for i, d in ipairs(DEFAULTS) do
+  assert(param:add_param(PARAM_TABLE_KEY, i, d[1], d[2]), "deckland guard: could not add DKG_" .. d[1])
+end
+local function get(name)
+  return param:get("DKG_" .. name)
+end
 
 mavlink:init(10, 1)
 mavlink:register_rx_msgid(SET_POSITION_TARGET_LOCAL_NED)
@@ -53,12 +66,12 @@ local function climb(now_ms)
   local pos = ahrs:get_relative_position_NED_origin()
   local climbed = pos and (e.down0_m - pos:z()) or 0.0
   local vel, acc = Vector3f(), Vector3f()
-  if (now_ms - e.t0_ms) / 1000.0 < FOLLOW_S then
+  if (now_ms - e.t0_ms) / 1000.0 < get("FOLLOW_S") then
     vel:x(e.vn)
     vel:y(e.ve)
   end
-  if climbed < CLIMB_M then
-    vel:z(-CLIMB_MPS)
+  if climbed < get("CLIMB_M") then
+    vel:z(-get("CLIMB_MPS"))
   end
   vehicle:set_target_velaccel_NED(vel, acc, true, e.yaw_deg, false, 0, false)
 end
@@ -69,7 +82,7 @@ local function engage(now_ms)
   engaged = {t0_ms = now_ms, down0_m = pos and pos:z() or 0.0, vn = vel and vel:x() or 0.0,
              ve = vel and vel:y() or 0.0, yaw_deg = math.deg(ahrs:get_yaw_rad())}
   gcs:send_text(SEV_WARNING, string.format("deckland guard: no setpoints %.1f s, climbing %g m",
-                                           (now_ms - last_ms) / 1000.0, CLIMB_M))
+                                           (now_ms - last_ms) / 1000.0, get("CLIMB_M")))
 end
 
 local function update()
@@ -86,7 +99,7 @@ local function update()
   if engaged and fresh then
     engaged = nil
     gcs:send_text(SEV_INFO, "deckland guard: setpoints back, released")
-  elseif not engaged and last_ms and now_ms - last_ms > STALE_MS then
+  elseif not engaged and last_ms and now_ms - last_ms > get("STALE_MS") then
     engage(now_ms)
   end
   if engaged then

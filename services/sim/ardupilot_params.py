@@ -163,6 +163,16 @@ class ParamStore:
     def __len__(self) -> int:
         return len(self.specs)
 
+    def add(self, name: str, default: float) -> bool:
+        """A Lua script's parameter (``param:add_param``: an AP_Float, reported; scripts read it back). False when
+        the name is taken or longer than ArduPilot's 16 characters."""
+        if name in self.index or not 0 < len(name) <= 16:
+            return False
+        self.index[name] = len(self.specs)
+        self.specs = (*self.specs, ParamSpec(name, REAL32, default))
+        self.values.append(cast(default, REAL32))
+        return True
+
     def get(self, key: str | int) -> tuple[int, str, float, int] | None:
         """(index, name, value, MAV_PARAM_TYPE) by name or index; None if there is no such parameter."""
         i = self.index.get(key) if isinstance(key, str) else key

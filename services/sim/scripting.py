@@ -11,7 +11,9 @@ Bindings (names and argument order ArduPilot's, ``generator/description/bindings
 ``uint32_t`` with ``tofloat``/``toint``), ``Vector3f()``, ``vehicle:get_mode()``, ``vehicle:get_likely_flying()``,
 ``vehicle:set_target_velaccel_NED(vel, accel, use_yaw, yaw_deg, use_yaw_rate, yaw_rate_degs, relative_yaw)``,
 ``arming:is_armed()``, ``ahrs:get_velocity_NED()``, ``ahrs:get_relative_position_NED_origin()``,
-``ahrs:get_yaw_rad()``, ``gcs:send_text(severity, text)``, ``param:get(name)``, ``mavlink:init(queue_length,
+``ahrs:get_yaw_rad()``, ``gcs:send_text(severity, text)``, ``param:get(name)``, ``param:set(name, value)``,
+``param:add_table(key, prefix, n)``, ``param:add_param(key, i, name, default)`` (the script's parameters join the
+autopilot's table: PARAM_REQUEST_READ and PARAM_SET reach them), ``mavlink:init(queue_length,
 num_rx_msgid)``, ``mavlink:register_rx_msgid(id)``, ``mavlink:receive_chan()`` (the ``mavlink_message_t``
 structure as a string, 291 bytes: ArduPilot 4.6's layout with a one-byte sysid; channel; ``uint32_t`` ms).
 A script calling a binding outside this subset fails with Lua's own error, which stops it (the test suite runs
@@ -70,6 +72,9 @@ gcs = {}
 function gcs:send_text(severity, text) host.send_text(severity, tostring(text)) end
 param = {}
 function param:get(name) return host.param_get(name) end
+function param:set(name, value) return host.param_set(name, value) end
+function param:add_table(key, prefix, num_params) return host.param_add_table(key, prefix, num_params) end
+function param:add_param(key, num, name, default) return host.param_add(key, num, name, default) end
 mavlink = {}
 function mavlink:init(queue_length, num_rx_msgid) return host.mav_init(queue_length, num_rx_msgid) end
 function mavlink:register_rx_msgid(msgid) return host.mav_register(msgid) end
@@ -143,6 +148,7 @@ class LuaScripting:
             raise ScriptingUnavailable(f"SCR_ENABLE 1 needs the lupa package ({exc}): pip install 'deckland[ground]'") from exc
         self.model = model
         self.rx = _MavlinkRx()
+        self.param_tables: dict[int, tuple[str, int]] = {}  # param:add_table key -> (prefix, size)
         self.errors: list[str] = []
         self.rt = lupa.LuaRuntime(unpack_returned_tuples=True, register_eval=False, register_builtins=False)
         self.rt.execute(_PRELUDE, _Host(self))
@@ -242,6 +248,23 @@ class _Host:
     def param_get(self, name: str) -> float | None:
         got = self._m.ap_params.get(str(name))
         return None if got is None else float(got[2])
+
+    def param_set(self, name: str, value: float) -> bool:
+        return self._m.param_set(str(name), float(value)) is not None
+
+    def param_add_table(self, key: int, prefix: str, num_params: int) -> bool:
+        """``param:add_table``: a key (0-200) and a prefix per table, at most 63 parameters (AP_Param's limits)."""
+        tables = self._e.param_tables
+        if not 0 <= int(key) <= 200 or int(key) in tables or not 0 < int(num_params) <= 63:
+            return False
+        tables[int(key)] = (str(prefix), int(num_params))
+        return True
+
+    def param_add(self, key: int, num: int, name: str, default: float) -> bool:
+        table = self._e.param_tables.get(int(key))
+        if table is None or not 1 <= int(num) <= table[1]:
+            return False
+        return bool(self._m.ap_params.add(table[0] + str(name), float(default)))
 
     def mav_init(self, queue_length: int, num_rx_msgid: int) -> None:
         rx = self._e.rx
