@@ -19,6 +19,7 @@ each fault at one phase of the deck's heave; at sea state 5 the phase decides mo
 from __future__ import annotations
 
 import argparse
+import collections
 import copy
 import statistics
 import sys
@@ -79,11 +80,14 @@ def _over_seeds(prof: dict[str, Any], cases: list[Fault], seeds: list[int], a: a
     t0 = time.process_time()
     reports: list[FaultReport] = []
     broken = 0
+    by_case: collections.Counter[str] = collections.Counter()
     for seed in seeds:
         for f in cases:
             r, _res = fly_fault(prof, f, wind_mps=a.wind, sea_state=a.sea_state, seed=seed)
             reports.append(r)
-            broken += bool(violations(r))
+            if violations(r):
+                broken += 1
+                by_case[f"{f.kind} {f.service}" + (f" {f.down_s:g} s" if f.kind != "kill" else "")] += 1
     lows = sorted(r.min_height_unhealthy_m for r in reports if r.min_height_unhealthy_m is not None)
     sinks = sorted(r.height_at_fault_m - r.min_height_unhealthy_m for r in reports
                    if r.height_at_fault_m is not None and r.min_height_unhealthy_m is not None)
@@ -91,6 +95,8 @@ def _over_seeds(prof: dict[str, Any], cases: list[Fault], seeds: list[int], a: a
     print(f"wind {a.wind:g} m/s, sea state {a.sea_state}, seeds {seeds[0]}-{seeds[-1]}, {len(cases)} cases each, "
           f"overrides {[*a.fsm, *a.set] or 'none'}")
     print(f"  {len(reports)} cases: {broken} broke a rule, {touch} touched down off the deck or hard")
+    if by_case:
+        print("  broke a rule, by fault: " + ", ".join(f"{k} {n}" for k, n in by_case.most_common()))
     if lows and sinks:
         print(f"  lowest height on unhealthy data: min {lows[0]:.2f} m, 5th percentile {lows[len(lows) // 20]:.2f} m, "
               f"median {statistics.median(lows):.2f} m")

@@ -405,6 +405,9 @@ class FsmState(Message, kw_only=True):
     height_above_deck_m: Annotated[float, M("Vehicle height above the deck", "m", POS)] = 0.0
     in_large_cylinder: bool = False
     in_small_cylinder: bool = False
+    failsafe_height_m: Annotated[float, M("Height above the deck FAILSAFE would hold now (the small cylinder's top "
+                                          "plus the deck's heave crests): where the controller climbs when the FSM "
+                                          "goes silent", "m", POS)] = 0.0
 
 
 OperatorCommandName = Literal["takeoff", "land", "abort", "disarm", "hold"]

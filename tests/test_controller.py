@@ -704,11 +704,11 @@ def test_crest_guard_keeps_a_sea_state_6_crest_off_the_vehicle():
 
 
 def test_lost_deck_climbs_to_the_fsms_height_above_the_last_mean_deck_and_never_descends():
-    """The deck data goes with the FSM in FAILSAFE asking for 6 m: the controller climbs at deck_loss_climb_mps to
+    """The deck data goes with the FSM in FAILSAFE asking for 6 m: the controller climbs at failsafe_climb_mps to
     6 m above the deck's last known mean (not only holding, while the crests rise toward it), the last 0.3 m on
     its PID; a FAILSAFE height below the vehicle changes nothing (never descends); 0 (thesis-2019) only holds."""
     for rate in (2.0, 0.0):
-        ctl = Controller(load(ControllerParams, {**AT_FEET, "deck_loss_climb_mps": rate}))
+        ctl = Controller(load(ControllerParams, {**AT_FEET, "failsafe_climb_mps": rate}))
         veh, vvel = [0.0, 0.0, -4.0], [0.0, 0.0, 0.0]
         dk0 = DeckState(**{**msgspec_dict(deck(T0)), "mean_down_m": 0.5})  # the last deck: 0.5 m below its mean
         f_kw = dict(state="FAILSAFE", height_ref_m=6.0, descent_rate_mps=0.0)
@@ -742,3 +742,27 @@ def msgspec_dict(m):
     import msgspec
 
     return msgspec.structs.asdict(m)
+
+
+def test_a_silent_fsm_low_over_the_deck_is_a_climb_to_its_last_failsafe_height_but_not_in_the_push():
+    """FINAL at 3 m, the FSM's failsafe_height_m 5.6 m (top + its heave margin): once its state is stale the controller
+    climbs at failsafe_climb_mps to 5.6 m above the deck and holds there; in the push (touchdown) it only holds."""
+    for touchdown in (False, True):
+        ctl = Controller(load(ControllerParams, AT_FEET))
+        veh = [0.0, 0.0, -3.0]
+        f = fsm(T0, state="TOUCHDOWN" if touchdown else "FINAL", height_ref_m=3.0, descent_rate_mps=0.0,
+                touchdown=touchdown, failsafe_height_m=5.6)
+        cmds = []
+        for k in range(150):
+            now = T0 + 0.04 * k
+            c = ctl.step(ControllerInputs(fsm=f, deck=deck(now), rtk=rtk(now, veh, (0, 0, 0)),
+                                          odometry=odo(now, veh, (0, 0, 0))), now)
+            cmds.append(c)
+            veh[2] += c.vd_mps * 0.04
+        stale = cmds[13:]
+        assert all(c.vd_mps <= 1e-9 for c in stale) and "fsm stale" in ctl.mode
+        if touchdown:
+            assert veh[2] == pytest.approx(-3.0, abs=0.05)
+        else:
+            assert min(c.vd_mps for c in stale) == pytest.approx(-2.0)
+            assert veh[2] == pytest.approx(-5.6, abs=0.1)

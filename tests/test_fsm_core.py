@@ -1391,4 +1391,5 @@ def test_failsafe_holds_the_heaves_crests_below_the_small_cylinders_top(fault):
         r.run(10.0)
         refs = [m.height_ref_m for m in r.msgs if m.state == "FAILSAFE"]
         assert max(refs) == pytest.approx(max(want, ref0), abs=0.05)
+        assert r.msgs[-1].failsafe_height_m == pytest.approx(r.fsm.failsafe_height_m())  # published: the controller climbs there
         assert all(ref >= r.p.small_cylinder_top_m - 1e-9 for ref in refs)

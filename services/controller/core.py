@@ -16,8 +16,9 @@ Control laws (thesis sec 4.2 with its fixes):
   accumulates (``I += Ki e dt``) and is clamped; the vector is saturated to ``max_horizontal_mps``.
 - touchdown: ``vd = deck vd + descent_rate`` (relative descent), horizontal tracking continues.
 
-Safety (checked every step): FSM stale -> hold the current height above the deck, never descend relative to it;
-deck stale/invalid -> hold the absolute altitude (``deck_loss_climb_mps``: climbing to the FSM's height above the
+Safety (checked every step): FSM stale -> hold the current height above the deck (``failsafe_climb_mps``: at least
+the FSM's last ``failsafe_height_m``, outside the push), never descend relative to it;
+deck stale/invalid -> hold the absolute altitude (``failsafe_climb_mps``: climbing to the FSM's height above the
 deck's last known mean), follow the deck's last velocity for ``deck_loss_follow_s``, never descend; no fresh vehicle
 position -> zero velocity; FSM not engaged (or never heard) -> ``engaged=False``, zeros.
 """
@@ -163,7 +164,7 @@ def crest_down(deck: DeckState, age_s: float, horizon_s: float, down_now: float)
     return top
 
 
-#: after losing the deck, the climb to the FSM's height is at ``deck_loss_climb_mps`` until this close, then the PID's
+#: the deck or the FSM lost, the climb is at ``failsafe_climb_mps`` until this close, then the PID's
 DECK_LOSS_PID_BAND_M = 0.3
 
 
@@ -364,7 +365,7 @@ class Controller:
                 deck_down_raw = None
             if self._deck_hold_down is None:
                 self._deck_hold_down = veh.d
-            if p.deck_loss_climb_mps > 0.0 and lost is not None and fsm_fresh:
+            if p.failsafe_climb_mps > 0.0 and lost is not None and fsm_fresh:
                 # the crests keep rising toward a vehicle that only holds: climb to the FSM's height (FAILSAFE: clear
                 # of them) above the last known mean deck, never lower than it is
                 self._deck_hold_down = min(self._deck_hold_down, lost.mean_down_m - last.height_ref_m)
@@ -393,6 +394,8 @@ class Controller:
                 flags.append("fsm stale")
                 if self._fsm_hold_height is None:
                     self._fsm_hold_height = deck_ref - veh.d
+                    if p.failsafe_climb_mps > 0.0 and not last.touchdown:  # climb away from a low position
+                        self._fsm_hold_height = max(self._fsm_hold_height, last.failsafe_height_m)
                 height_ref, rate = self._fsm_hold_height, 0.0
                 vd_hi = min(vd_hi, deck_rate)  # no descent relative to the tracked deck
             z_ref = deck_ref - height_ref
@@ -438,8 +441,9 @@ class Controller:
                 if lo <= hi:
                     vd_lo, vd_hi = lo, hi
             vd, _ = self.alt.step(p, err_z, ff_z - veh.vd, ff_z, dt, vd_lo, vd_hi)
-            if self._deck_hold_down is not None and p.deck_loss_climb_mps > 0.0 and err_z < -DECK_LOSS_PID_BAND_M:
-                vd = min(vd, max(-p.deck_loss_climb_mps, safe_lo))  # the crests rise faster than the shaped PID climbs
+            holding = self._deck_hold_down is not None or not fsm_fresh
+            if holding and p.failsafe_climb_mps > 0.0 and err_z < -DECK_LOSS_PID_BAND_M:
+                vd = min(vd, max(-p.failsafe_climb_mps, safe_lo))  # the crests rise faster than the shaped PID climbs
             self.mode = "track" if not flags else "hold: " + ", ".join(flags)
 
         if (deck_accel > 0.0 and vd >= safe_hi) or (deck_accel < 0.0 and vd <= safe_lo):

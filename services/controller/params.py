@@ -153,10 +153,11 @@ class ControllerParams(Params, kw_only=True):
                                Choice("Worst vehicle RTK fix used as the primary position")] = "fix"
     deck_loss_follow_s: Annotated[float, Float("s", 0.0, 60.0,
                                                "After losing the deck, follow its last velocity this long")] = 5.0
-    deck_loss_climb_mps: Annotated[float, Float("m/s", 0.0, 5.0, "After losing the deck, climb at this rate (never descend) "
-                                                "to the FSM's height above the deck's last known mean (its FAILSAFE "
-                                                "clears the crests; the mean moves slowly), the last 0.3 m on the PID "
-                                                "(0: only hold the altitude, as the thesis)")] = 2.0
+    failsafe_climb_mps: Annotated[float, Float("m/s", 0.0, 5.0, "Climb rate (never a descent) when the deck data go: to the "
+                                               "FSM's height above the deck's last known mean (its FAILSAFE clears "
+                                               "the crests; the mean moves slowly); when the FSM goes silent (not "
+                                               "in the push): to its last failsafe_height_m. The last 0.3 m on the "
+                                               "PID (0: only hold, as the thesis)")] = 2.0
     offset_time_constant_s: Annotated[float, Float("s", 0.0, 600.0, "Smoothing of the RTK - autopilot local NED offset "
                                                    "(0: take each new estimate)")] = 5.0
     max_dt_s: Annotated[float, Float("s", 0.01, 2.0,

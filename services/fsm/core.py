@@ -1187,4 +1187,4 @@ class LandingFsm:
             data_ok=self.health.data_ok, engaged=self._engaged, height_ref_m=self._ref_m,
             descent_rate_mps=self._rate_mps, use_filtered_deck=self._filtered, touchdown=self._touchdown,
             horizontal_error_m=e if e is not None else 0.0, height_above_deck_m=h if h is not None else 0.0,
-            in_large_cylinder=in_large, in_small_cylinder=in_small)
+            in_large_cylinder=in_large, in_small_cylinder=in_small, failsafe_height_m=self.failsafe_height_m())
