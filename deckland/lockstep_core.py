@@ -241,7 +241,9 @@ class Lockstep:
         inp = ControllerInputs(fsm=self.ctl_fsm.get(now, p.fsm_timeout_s),
                                deck=self.ctl_deck.get(now, p.deck_timeout_s),
                                rtk=self.ctl_rtk.get(now, p.rtk_timeout_s),
-                               odometry=self.ctl_odo.get(now, p.odometry_timeout_s))
+                               odometry=self.ctl_odo.get(now, p.odometry_timeout_s),
+                               # the controller's AliveWatch: a killed fsm's token goes at once, a stopped one's not
+                               fsm_gone="fsm" in self.down and "fsm" not in self.stopped)
         self.pub_velocity.put(self.controller.step(inp, now), now)
 
     def _tick_gateway(self, now: float) -> None:

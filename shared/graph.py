@@ -246,7 +246,9 @@ NODES: tuple[Node, ...] = (
          25.0, "deck state without lag, heave forecast"),
     Node("controller", "deckland.services.controller.service", "{vehicle}",
          (FSM_STATE, DECK_STATE, RTK_SOLUTION, AUTOPILOT_ODOMETRY), (VELOCITY_COMMAND,), 25.0,
-         "PID/PI+FF controllers relative to the deck, NED velocity commands"),
+         "PID/PI+FF controllers relative to the deck, NED velocity commands",
+         # a dead fsm's token goes at once: its failsafe climb starts without waiting for its state to go stale
+         watches=("fsm",)),
     Node("fsm", "deckland.services.fsm.service", "{vehicle}",
          (DECK_STATE, RTK_SOLUTION, AUTOPILOT_ODOMETRY, AUTOPILOT_STATUS, FSM_COMMAND, AUTOPILOT_COMMAND_RESULT,
           AUTOPILOT_PARAMS),

@@ -766,3 +766,16 @@ def test_a_silent_fsm_low_over_the_deck_is_a_climb_to_its_last_failsafe_height_b
         else:
             assert min(c.vd_mps for c in stale) == pytest.approx(-2.0)
             assert veh[2] == pytest.approx(-5.6, abs=0.1)
+
+
+def test_a_dead_fsm_is_stale_at_once():
+    """Its liveliness token gone (the process died): the hold (and the climb to its failsafe height) starts on the
+    next step, not fsm_timeout_s later."""
+    ctl = Controller(load(ControllerParams, AT_FEET))
+    veh = [0.0, 0.0, -3.0]
+    f = fsm(T0, state="FINAL", height_ref_m=2.0, descent_rate_mps=0.3, failsafe_height_m=5.6)
+    inp = dict(deck=deck(T0), rtk=rtk(T0, veh, (0, 0, 0)), odometry=odo(T0, veh, (0, 0, 0)))
+    c = ctl.step(ControllerInputs(fsm=f, **inp), T0)
+    assert c.vd_mps > 0.0 and ctl.mode == "track"
+    c = ctl.step(ControllerInputs(fsm=f, fsm_gone=True, **inp), T0 + 0.04)
+    assert "fsm stale" in ctl.mode and c.vd_mps == pytest.approx(-2.0)

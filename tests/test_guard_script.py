@@ -57,13 +57,13 @@ def texts(m: ArduCopterModel) -> list[str]:
 
 
 @pytest.mark.parametrize("lua", ["lua53", "lua54"])
-def test_the_guard_climbs_half_a_second_after_the_setpoints_stop_and_lets_go_when_they_return(lua):
+def test_the_guard_climbs_0_3_s_after_the_setpoints_stop_and_lets_go_when_they_return(lua):
     m = flying_model(lua)
     assert "deckland guard: watching the gateway's setpoints" in texts(m)
     run(m, 2.0, vel=(3.0, 0.0, 0.4))  # following the ship, descending
     assert not m.scripting.errors and texts(m) == []
     d0 = m.d
-    run(m, 0.45)  # silent, within STALE_MS: nothing yet (ArduCopter flies the last setpoint)
+    run(m, 0.25)  # silent, within DKG_STALE_MS (0.3 s): nothing yet (ArduCopter flies the last setpoint)
     assert m._sp_vel == pytest.approx((3.0, 0.0, 0.4))
     run(m, 0.15)
     said = texts(m)
@@ -71,7 +71,7 @@ def test_the_guard_climbs_half_a_second_after_the_setpoints_stop_and_lets_go_whe
     assert m._sp_vel[2] == pytest.approx(-2.0) and m._sp_vel[0] == pytest.approx(3.0, abs=0.05)
     assert m._sp_yaw_mode == "fixed"
     run(m, 4.0)
-    assert d0 - m.d == pytest.approx(5.0 - 0.4 * 0.5, abs=0.15)  # 5 m above where it engaged (0.2 m lower), held
+    assert d0 - m.d == pytest.approx(5.0 - 0.4 * 0.3, abs=0.15)  # 5 m above where it engaged (0.12 m lower), held
     assert m._sp_vel[2] == 0.0
     run(m, 0.2, vel=(0.0, 0.0, 0.0))
     assert "deckland guard: setpoints back, released" in texts(m)
@@ -201,7 +201,7 @@ def test_the_guards_tunables_are_autopilot_parameters_a_gcs_can_set():
     PARAM_SET reach them, as on ArduPilot); the script reads them every tick."""
     m = flying_model()
     got = {n: m.ap_params.get(n) for n in ("DKG_STALE_MS", "DKG_CLIMB_MPS", "DKG_CLIMB_M", "DKG_FOLLOW_S")}
-    assert {n: g[2] for n, g in got.items()} == {"DKG_STALE_MS": 500.0, "DKG_CLIMB_MPS": 2.0, "DKG_CLIMB_M": 5.0,
+    assert {n: g[2] for n, g in got.items()} == {"DKG_STALE_MS": 300.0, "DKG_CLIMB_MPS": 2.0, "DKG_CLIMB_M": 5.0,
                                                  "DKG_FOLLOW_S": 10.0}
     assert m.param_set("DKG_CLIMB_M", 2.0) is not None and m.param_set("DKG_CLIMB_MPS", 1.0) is not None
     run(m, 1.0, vel=(0.0, 0.0, 0.0))

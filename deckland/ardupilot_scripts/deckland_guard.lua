@@ -20,7 +20,7 @@ local SEV_WARNING, SEV_INFO = 4, 6
 -- the tunables, as autopilot parameters (DKG_*: a GCS shows and sets them; read every tick, so a change counts at once)
 local PARAM_TABLE_KEY = 86
 local DEFAULTS = {
-  {"STALE_MS", 500},      -- ten missed setpoints; half of deckland's GUID_TIMEOUT (1 s)
+  {"STALE_MS", 300},      -- six missed setpoints (ArduCopter itself flies one for GUID_TIMEOUT, 1 s on deckland's)
   {"CLIMB_MPS", 2.0},     -- faster than the deck heaves up at sea state 5 (about 1.5 m/s at its peaks)
   {"CLIMB_M", 5.0},       -- above the height where the setpoints stopped: clear of a 2 m heave crest
   {"FOLLOW_S", 10.0},     -- keep the ship's velocity this long, then hover

@@ -47,6 +47,8 @@ class ControllerInputs:
     deck: DeckState | None = None
     rtk: RtkSolution | None = None
     odometry: AutopilotOdometry | None = None
+    #: the FSM's liveliness token went (its process died): its last state is stale at once, not fsm_timeout_s later
+    fsm_gone: bool = False
 
 
 class AltitudePid:
@@ -307,7 +309,7 @@ class Controller:
         self._last_now = now
 
         fsm = inp.fsm
-        fsm_fresh = fsm is not None and now - fsm.stamp_s <= p.fsm_timeout_s
+        fsm_fresh = fsm is not None and not inp.fsm_gone and now - fsm.stamp_s <= p.fsm_timeout_s
         if fsm_fresh and fsm is not None:
             self._fsm_seen = fsm
         deck = inp.deck

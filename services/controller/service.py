@@ -44,6 +44,7 @@ def build(ctx: ServiceContext) -> tuple[Service, Callable[[float], None]]:
     rtk = svc.subscribe(graph.RTK_SOLUTION, rover=rover)
     odo = svc.subscribe(graph.AUTOPILOT_ODOMETRY, vehicle=v)
     out = svc.publisher(graph.VELOCITY_COMMAND, vehicle=v)
+    peers = svc.watch_alive(graph.watched("controller", v))  # a dead fsm's token goes at once
     svc.on_params(core.set_params)
 
     seen = {"rtk": 0}
@@ -58,7 +59,8 @@ def build(ctx: ServiceContext) -> tuple[Service, Callable[[float], None]]:
                 svc.counters["latency_out_of_range"] += 1
         # also drop by local receive time (the core checks the messages' own times)
         inputs = ControllerInputs(fsm=fsm.get(now, p.fsm_timeout_s), deck=deck.get(now, p.deck_timeout_s),
-                                  rtk=rtk.get(now, p.rtk_timeout_s), odometry=odo.get(now, p.odometry_timeout_s))
+                                  rtk=rtk.get(now, p.rtk_timeout_s), odometry=odo.get(now, p.odometry_timeout_s),
+                                  fsm_gone=peers.gone("fsm"))
         cmd = core.step(inputs, now)
         out.put(cmd)
         if core.mode in ("track", "touchdown", "idle"):
