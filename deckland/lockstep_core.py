@@ -101,6 +101,7 @@ class Lockstep:
         self.stopped_s: dict[str, float] = {}  # when each was stopped (sim time)
         self._relay_names = {"vehicle": f"rtk-relay:{VEHICLE}", "platform": "rtk-relay:platform"}
         self._all_alive = dict.fromkeys(g.watched("fsm", VEHICLE), True)
+        self._token_only = g.watched_across_the_link("fsm", VEHICLE)  # a stopped one there stays alive
         # the topics, on an in-process bus with the services' contract; each core subscribes and publishes what
         # its node declares in the graph (tests/test_graph.py holds the wiring to deckland.shared.graph)
         bus = self.bus = LocalBus()
@@ -232,8 +233,8 @@ class Lockstep:
         if not self.down:
             return self._all_alive
         now = self.world.t_s
-        return {n: n not in self.down or (n in self.stopped and now - self.stopped_s.get(n, now) + 1.0
-                                          <= PEER_HEARTBEAT_TIMEOUT_S)
+        return {n: n not in self.down or (n in self.stopped and (n in self._token_only or now - self.stopped_s.get(
+                    n, now) + 1.0 <= PEER_HEARTBEAT_TIMEOUT_S))
                 for n in self._all_alive}
 
     def _tick_controller(self, now: float) -> None:

@@ -364,15 +364,29 @@ def label_of(inst: Instance, values: Mapping[str, str]) -> str:
     return _fill(inst.label, values, inst.label)
 
 
+def _instance(label: str) -> Instance:
+    return next(i for i in INSTANCES if i.label == label)
+
+
 def watched(node: str, vehicle: str) -> dict[str, tuple[str, str]]:
     """What ``node`` watches (:attr:`Node.watches`): instance label -> (scope, service) of its liveliness token."""
     values = {"vehicle": vehicle, "rover": vehicle, "scope": vehicle}
     out: dict[str, tuple[str, str]] = {}
     for label in NODE_BY_NAME[node].watches:
-        inst = next(i for i in INSTANCES if i.label == label)
+        inst = _instance(label)
         scope = _fill(inst.scope or NODE_BY_NAME[inst.node].scope, values, label)
         out[_fill(label, values, label)] = (scope, inst.node)
     return out
+
+
+def watched_across_the_link(node: str, vehicle: str) -> frozenset[str]:
+    """The ones of :func:`watched` placed on the other computer in the field: their token counts, not their 1 Hz
+    Health, which a saturated radio link may hold back for seconds (the token goes when the process or the link
+    does)."""
+    own = next(i.placement for i in INSTANCES if i.node == node)
+    values = {"vehicle": vehicle, "rover": vehicle, "scope": vehicle}
+    return frozenset(_fill(label, values, label) for label in NODE_BY_NAME[node].watches
+                     if _instance(label).placement != own)
 
 
 def alive_name(inst: Instance, values: Mapping[str, str]) -> str:

@@ -122,11 +122,13 @@ class AliveWatch:
     stopped or hung (its token lives on until zenoh's lease expires). Updated from zenoh's threads.
 
     ``peers``: name -> (scope, service) of each one watched (:func:`deckland.shared.graph.watched`), or a tuple of
-    service names in ``scope``."""
+    service names in ``scope``; ``token_only``: the names whose token alone counts (across the radio link, where a
+    saturated link holds Health back: :func:`deckland.shared.graph.watched_across_the_link`)."""
 
     def __init__(self, scope: str, peers: tuple[str, ...] | dict[str, tuple[str, str]],
-                 heartbeat_timeout_s: float = 2.5) -> None:
+                 heartbeat_timeout_s: float = 2.5, token_only: frozenset[str] = frozenset()) -> None:
         self.peers = peers if isinstance(peers, dict) else {n: (scope, n) for n in peers}
+        self.token_only = token_only
         self.scopes = tuple(dict.fromkeys(sc for sc, _ in self.peers.values()))
         self._names = {key: name for name, key in self.peers.items()}
         self.heartbeat_timeout_s = heartbeat_timeout_s
@@ -158,7 +160,8 @@ class AliveWatch:
     def snapshot(self, now: float | None = None) -> dict[str, bool]:
         now = time.time() if now is None else now
         with self._lock:
-            return {n: up and now - self._heard_s[n] <= self.heartbeat_timeout_s for n, up in self._alive.items()}
+            return {n: up and (n in self.token_only or now - self._heard_s[n] <= self.heartbeat_timeout_s)
+                    for n, up in self._alive.items()}
 
     def gone(self, name: str) -> bool:
         """Its token was held and is gone now: the process died (or its session closed). Not the heartbeat: a
@@ -267,10 +270,12 @@ class Service:
         self._zenoh_objects.append(sub)
         return q
 
-    def watch_alive(self, peers: dict[str, tuple[str, str]], heartbeat_timeout_s: float = 2.5) -> AliveWatch:
+    def watch_alive(self, peers: dict[str, tuple[str, str]], heartbeat_timeout_s: float = 2.5,
+                    token_only: frozenset[str] = frozenset()) -> AliveWatch:
         """Follow ``peers`` (name -> (scope, service), :func:`graph.watched`): their liveliness tokens (a process
-        that dies loses its token at once) and their Health heartbeats (a stopped or hung one goes quiet)."""
-        watch = AliveWatch("", peers, heartbeat_timeout_s)
+        that dies loses its token at once) and their Health heartbeats (a stopped or hung one goes quiet; not for
+        ``token_only``)."""
+        watch = AliveWatch("", peers, heartbeat_timeout_s, token_only)
         for scope in watch.scopes:
             self._zenoh_objects.append(self.session.liveliness().declare_subscriber(
                 f"{graph.ROOT}/{keys.check_segment(scope)}/alive/*", watch._on_sample, history=True))

@@ -169,6 +169,26 @@ def test_alive_watch_gone_only_after_a_token_was_held():
     assert not w.gone("controller")
 
 
+def test_alive_watch_across_the_link_counts_the_token_not_the_heartbeat():
+    """The fsm (air) watches the platform's RTK relay (ground): a saturated radio link may hold its 1 Hz Health back
+    for seconds, so its token alone counts; a peer on the same computer needs both."""
+    from deckland.shared.service import AliveWatch
+
+    peers = graph.watched("fsm", "hexa1")
+    across = graph.watched_across_the_link("fsm", "hexa1")
+    assert across == {"rtk-relay:platform"} and peers["rtk-relay:platform"] == ("platform", "rtk-relay")
+    w = AliveWatch("", peers, heartbeat_timeout_s=2.5, token_only=across)
+
+    class S:
+        def __init__(self, scope: str, service: str) -> None:
+            self.key_expr, self.kind = keys.alive(scope, service), "SampleKind.PUT"
+
+    for scope, service in peers.values():
+        w._on_sample(S(scope, service))
+    later = time.time() + 10.0  # no Health heard from anyone for 10 s
+    assert w.snapshot(later) == {n: n in across for n in peers}
+
+
 def test_service_runtime_over_real_zenoh(zenoh_router, zsession):
     """Heartbeat, liveliness, a bad payload counted and survived, and a live parameter change echoed."""
     import threading

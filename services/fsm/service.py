@@ -59,7 +59,7 @@ def build(ctx: ServiceContext) -> tuple[Service, Callable[[float], None], Landin
     commands = svc.subscribe_queue(graph.FSM_COMMAND, vehicle=v)
     ap_results = svc.subscribe_queue(graph.AUTOPILOT_COMMAND_RESULT, vehicle=v)
     ap_params = svc.subscribe(graph.AUTOPILOT_PARAMS, vehicle=v)
-    peers = svc.watch_alive(graph.watched("fsm", v))
+    peers = svc.watch_alive(graph.watched("fsm", v), token_only=graph.watched_across_the_link("fsm", v))
     state_pub = svc.publisher(graph.FSM_STATE, vehicle=v)
     ap_pub = svc.publisher(graph.AUTOPILOT_COMMAND, vehicle=v)
     result_pub = svc.publisher(graph.FSM_COMMAND_RESULT, vehicle=v)
