@@ -6,9 +6,15 @@ from __future__ import annotations
 
 import math
 
+import msgspec
 import pytest
 from deckland.services.fsm.params import FsmParams as _FsmParams
-from deckland.services.fsm.policies import PredictivePermission, ThesisPermission, make_policy
+from deckland.services.fsm.policies import (
+    PredictivePermission,
+    ThesisPermission,
+    make_policy,
+    touchdown_rate_mps,
+)
 from deckland.shared.messages import DECK_FORECAST_LEN, DECK_FORECAST_STEP_S, DeckState
 
 #: the push these tests were written for (before issue 13 slowed it to 0.4 m/s and widened the window's tolerance):
@@ -115,8 +121,9 @@ def heave_rise_mps(t: float) -> float:
 
 
 def test_predictive_permits_only_in_the_quiet_window_of_a_sinusoidal_heave():
-    # the kinematic push model: no deck rise during the whole push (the response model's tests are further down)
-    p = FsmParams(vehicle_response_model=False)
+    # the kinematic push model: no deck rise during the whole push (the response model's tests are further down);
+    # at the thesis's 0.3 m/s, below this heave's 0.79 m/s peak rate
+    p = FsmParams(vehicle_response_model=False, max_deck_rise_mps=0.3)
     pol = PredictivePermission(p)
     trace = run_policy(pol, heave_down, 2 * PERIOD)
     permitted = [t for t, ok in trace if ok]
@@ -155,7 +162,8 @@ def test_predictive_refuses_a_steadily_rising_deck_and_permits_a_still_one():
     # the kinematic push model (vehicle_response_model off: the vehicle descends at the push rate at once)
     p = FsmParams(vehicle_response_model=False, touchdown_descent_calm_mps=0.6)
     pol = PredictivePermission(p)
-    assert not pol.step(deck_at(T0, lambda t: -0.5 * (t - T0)), T0)
+    rise = p.max_deck_rise_mps + 0.2
+    assert not pol.step(deck_at(T0, lambda t: -rise * (t - T0)), T0)
     assert "rise" in pol.detail
     assert pol.step(deck_at(T0, lambda t: 0.0), T0)
     assert pol.contact_in_s == pytest.approx(p.decision_latency_s + 2.0 / p.touchdown_descent_mps, abs=0.1)
@@ -167,7 +175,7 @@ def test_the_flare_makes_the_predicted_contact_and_the_checked_window_later():
     permission predicts comes push_time_s later than the push's rate says, and the window the push needs runs on
     to it (a deck that rises just after the unflared contact is refused)."""
     p = FsmParams(vehicle_response_model=False, touchdown_descent_calm_mps=0.6, push_flare_height_m=1.0,
-                  push_flare_rate_mps=0.2)
+                  push_flare_rate_mps=0.2, max_deck_rise_mps=0.3)
     pol = PredictivePermission(p)
     assert pol.step(deck_at(T0, lambda t: 0.0), T0)
     flared = p.decision_latency_s + 1.0 / 0.6 + math.log(0.6 / 0.2) / 0.4  # 1 m at 0.6, then the flare
@@ -181,7 +189,25 @@ def test_the_flare_makes_the_predicted_contact_and_the_checked_window_later():
 
     assert not pol.step(deck_at(T0, rising_later), T0) and "rise" in pol.detail
     assert PredictivePermission(FsmParams(vehicle_response_model=False, touchdown_descent_calm_mps=0.6,
-                                          contact_margin_s=0.2)).step(deck_at(T0, rising_later), T0)
+                                          contact_margin_s=0.2, max_deck_rise_mps=0.3)).step(
+        deck_at(T0, rising_later), T0)
+
+
+def test_a_deck_rising_slower_than_the_limit_is_pushed_onto_the_vehicle_following_it():
+    """The tenth round: max_deck_rise_mps 0.7 (the thesis's 0.2 m a second was 0.3). The vehicle follows the deck
+    (deck_tracking_fraction) and the closing speed is checked on its own, so a deck rising at 0.5 m/s through the
+    push is permitted, closing at the push's rate plus the part of the rise the vehicle does not follow; 0.3 refused
+    it; a rise above the limit is still refused."""
+    p = FsmParams(vehicle_response_model=False)
+    assert p.max_deck_rise_mps == pytest.approx(0.7)
+    pol = PredictivePermission(p)
+    rising = deck_at(T0, lambda t: -0.5 * (t - T0))
+    assert pol.step(rising, T0), pol.detail
+    rate = touchdown_rate_mps(p, rising)
+    assert pol.closing_mps == pytest.approx(rate + (1.0 - p.deck_tracking_fraction) * 0.5, abs=1e-6)
+    old = PredictivePermission(msgspec.structs.replace(p, max_deck_rise_mps=0.3))
+    assert not old.step(deck_at(T0, lambda t: -0.5 * (t - T0)), T0) and "rise" in old.detail
+    assert not pol.step(deck_at(T0, lambda t: -0.8 * (t - T0)), T0) and "rise" in pol.detail
 
 
 def test_predictive_refuses_a_slow_push_that_outlasts_the_forecast():

@@ -18,8 +18,11 @@ from deckland.services.fsm.core import WIND_LIMIT_REASON
 from deckland.envelope import load_profile
 from deckland.lockstep import fly_landing
 
+#: the default before the tenth round: the deck's predicted rise during the push limited to 0.3 m/s (the thesis's
+#: 0.2 m a second), every earlier base too
+NINTH = {"fsm": {"max_deck_rise_mps": 0.3}}
 #: the default before the ninth round: DESCENT at 1 m/s unbraked and FINAL at 0.3 m/s (the thesis's), every earlier base too
-EIGHTH = {"fsm": {"descent_rate_mps": 1.0, "final_descent_rate_mps": 0.3, "descent_brake_mps2": 0.0}}
+EIGHTH = {"fsm": {"descent_rate_mps": 1.0, "final_descent_rate_mps": 0.3, "descent_brake_mps2": 0.0, **NINTH["fsm"]}}
 #: the default before the eighth round: heights above the deck at the antenna (0.15 m above the feet; the contact
 #: rule's 0.2 m, the 1.2 m hold and the 0.6 m commit height counted that in), velocity setpoints without the deck's
 #: heave acceleration, the closing feedback at 1.0. Every earlier round's base below pins these too where it does not
@@ -298,3 +301,16 @@ def test_the_faster_descents_land_within_30_s_where_the_thesis_rates_took_longer
     assert eighth.outcome == "landed" and eighth.time_to_land_s > 34.0, eighth
     assert new.outcome == "landed" and new.time_to_land_s < 30.0 and new.touchdown_rel_vz_mps < 0.35, new
     assert new.retries == 0, new
+
+
+@pytest.mark.parametrize(("seed", "ninth_retries"), [(26838124, 2), (1012882046, 2), (1663288292, 1)])
+def test_a_rise_limit_the_following_vehicle_needs_lands_without_the_go_arounds(seed, ninth_retries):
+    """The tenth round (tuning seed 55555, sea state 6, wind 8 m/s, ship steered downwind): the push's deck-rise
+    limit at 0.3 m/s refused 94 % of the FINAL hold's ticks at sea state 6; these landings waited, pushed into
+    windows that closed, went around and took 107-137 s. With 0.7 (the vehicle follows the deck; the closing speed
+    and the 1.0 m/s quiescent heave rate are checked on their own) they land at once, as gently."""
+    ninth = _fly_steered(_with("fsm", {}, base=NINTH), wind=8.0, sea=6, seed=seed)
+    new = _fly_steered(_profile(False), wind=8.0, sea=6, seed=seed)
+    assert ninth.outcome == "landed" and ninth.retries == ninth_retries and ninth.time_to_land_s > 100.0, ninth
+    assert new.outcome == "landed" and new.retries == 0 and new.time_to_land_s < 30.0, new
+    assert new.touchdown_rel_vz_mps < 0.45, new

@@ -190,7 +190,13 @@ class FsmParams(Params, kw_only=True):
     thesis_max_rise_m: Annotated[float, Float("m", 0.0, 2.0,
                                               "thesis: allowed rise between two samples (thesis 0.2)")] = 0.2
     max_deck_rise_mps: Annotated[float, Float("m/s", 0.0, 3.0,
-                                              "predictive: max predicted upward deck velocity during the final push")] = 0.3
+                                              "predictive: max predicted upward deck velocity during the final push. "
+                                              "0.7 (the thesis's 0.2 m a second was 0.3): with the vehicle "
+                                              "following the deck (deck_tracking_fraction) and the closing speed and "
+                                              "the quiescent window (1.0 m/s) checked on their own, 0.3 refused 94 % "
+                                              "of the FINAL hold's ticks at sea state 6 and the median landing waited "
+                                              "45 s for a window; 0.7: 33 s, the closing p99 the same (README, tenth "
+                                              "round)")] = 0.7
     max_closing_speed_mps: Annotated[float, Float("m/s", 0.1, 3.0,
                                                   "predictive: max predicted closing speed at contact")] = 0.9
     deck_tracking_fraction: Annotated[float, Float("", 0.0, 1.0, "predictive: fraction of the deck's vertical velocity the vehicle "
