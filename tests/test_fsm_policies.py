@@ -194,20 +194,38 @@ def test_the_flare_makes_the_predicted_contact_and_the_checked_window_later():
 
 
 def test_a_deck_rising_slower_than_the_limit_is_pushed_onto_the_vehicle_following_it():
-    """The tenth round: max_deck_rise_mps 0.7 (the thesis's 0.2 m a second was 0.3). The vehicle follows the deck
-    (deck_tracking_fraction) and the closing speed is checked on its own, so a deck rising at 0.5 m/s through the
-    push is permitted, closing at the push's rate plus the part of the rise the vehicle does not follow; 0.3 refused
-    it; a rise above the limit is still refused."""
+    """The tenth round: during the push the deck may rise at up to max_deck_rise_mps (0.7; the thesis's 0.2 m a
+    second was 0.3), the vehicle following it (deck_tracking_fraction, the closing speed checked on its own), but
+    over the last contact_rise_window_s (1 s) before the contact at most max_contact_rise_mps (0.3): the contact
+    comes while the deck is nearly still. 0.3 over the whole push refused such a push."""
     p = FsmParams(vehicle_response_model=False)
-    assert p.max_deck_rise_mps == pytest.approx(0.7)
+    assert (p.max_deck_rise_mps, p.max_contact_rise_mps, p.contact_rise_window_s) == pytest.approx((0.7, 0.3, 1.0))
+
+    def rise_then_still(rate: float, until_s: float):
+        """Down of a deck rising at ``rate`` until ``until_s``, then slowing to still over 1 s (a gentle turn: the
+        quiescent window's acceleration limit holds)."""
+        def down(t: float) -> float:
+            x = t - T0
+            if x <= until_s:
+                return -rate * max(x, 0.0)
+            y = min(x - until_s, 1.0)
+            return -rate * (until_s + y - 0.5 * y * y)
+        return down
+
     pol = PredictivePermission(p)
-    rising = deck_at(T0, lambda t: -0.5 * (t - T0))
-    assert pol.step(rising, T0), pol.detail
-    rate = touchdown_rate_mps(p, rising)
-    assert pol.closing_mps == pytest.approx(rate + (1.0 - p.deck_tracking_fraction) * 0.5, abs=1e-6)
+    early = deck_at(T0, rise_then_still(0.5, 0.5))  # rising at 0.5 m/s, still from 1.5 s on
+    assert pol.step(early, T0), pol.detail
+    assert pol.contact_in_s is not None and pol.contact_in_s - 1.5 >= p.contact_rise_window_s
+    assert pol.max_rise_mps == pytest.approx(0.5, abs=1e-6)
     old = PredictivePermission(msgspec.structs.replace(p, max_deck_rise_mps=0.3))
-    assert not old.step(deck_at(T0, lambda t: -0.5 * (t - T0)), T0) and "rise" in old.detail
-    assert not pol.step(deck_at(T0, lambda t: -0.8 * (t - T0)), T0) and "rise" in pol.detail
+    assert not old.step(early, T0) and "rise" in old.detail
+    # still rising 0.5 m/s at the contact: refused by the contact's limit, not the push's
+    steady = deck_at(T0, rise_then_still(0.5, 100.0))
+    assert not pol.step(steady, T0) and "of the contact" in pol.detail
+    assert PredictivePermission(msgspec.structs.replace(p, contact_rise_window_s=0.0)).step(steady, T0)
+    # faster than the push's limit: refused however early
+    assert not pol.step(deck_at(T0, rise_then_still(0.8, 0.5)), T0) and "rise" in pol.detail
+    assert "of the contact" not in pol.detail
 
 
 def test_predictive_refuses_a_slow_push_that_outlasts_the_forecast():
@@ -260,7 +278,6 @@ def test_response_model_on_a_still_deck_includes_the_vehicles_lag_and_the_gentle
 
 
 def test_touchdown_rate_is_gentle_on_a_calm_deck_and_fast_on_a_rough_one():
-    from deckland.services.fsm.policies import touchdown_rate_mps
 
     p = FsmParams(touchdown_descent_mps=0.6, touchdown_descent_calm_mps=0.3, calm_heave_sigma_m=0.05,
                   rough_heave_sigma_m=0.25)

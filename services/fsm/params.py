@@ -197,6 +197,16 @@ class FsmParams(Params, kw_only=True):
                                               "of the FINAL hold's ticks at sea state 6 and the median landing waited "
                                               "45 s for a window; 0.7: 33 s, the closing p99 the same (README, tenth "
                                               "round)")] = 0.7
+    max_contact_rise_mps: Annotated[float, Float("m/s", 0.0, 3.0,
+                                                 "predictive (the kinematic push model): max predicted upward deck "
+                                                 "velocity over the last contact_rise_window_s before the predicted "
+                                                 "contact (to contact_margin_s after it): the push may start on a "
+                                                 "deck rising at up to max_deck_rise_mps, which the vehicle follows, "
+                                                 "but the contact comes while it is nearly still (0.3, the whole "
+                                                 "push's limit before the tenth round)")] = 0.3
+    contact_rise_window_s: Annotated[float, Float("s", 0.0, 10.0,
+                                                  "max_contact_rise_mps: how long before the predicted contact the "
+                                                  "deck's rise is held to it; 0: off")] = 1.0
     max_closing_speed_mps: Annotated[float, Float("m/s", 0.1, 3.0,
                                                   "predictive: max predicted closing speed at contact")] = 0.9
     deck_tracking_fraction: Annotated[float, Float("", 0.0, 1.0, "predictive: fraction of the deck's vertical velocity the vehicle "

@@ -319,6 +319,7 @@ class PredictivePermission:
         # vehicle's, and the gap (height above the deck) is linear: contact is solved exactly per segment.
         gap = gap0 = self.p.small_cylinder_bottom_m if hold_m is None else hold_m
         k = int(t / dt)
+        t_start = t
         max_rise = 0.0
         contact_t: float | None = None
         closing = 0.0
@@ -360,6 +361,18 @@ class PredictivePermission:
         if max_rise > self.p.max_deck_rise_mps:
             self.detail = f"deck predicted to rise at {max_rise:.2f} m/s > {self.p.max_deck_rise_mps:.2f}"
             return False
+        # the vehicle follows a rising deck during the push, but not quite at the contact: the contact itself must
+        # come while the deck is (nearly) still
+        win = self.p.contact_rise_window_s
+        if win > 0.0:
+            rise_end = 0.0
+            for j in range(max(int((contact_t - win) / dt), int(t_start / dt)), max(k_end, k + 1)):
+                if j < n_seg:
+                    rise_end = max(rise_end, -(fc[j + 1] - fc[j]) / dt)
+            if rise_end > self.p.max_contact_rise_mps:
+                self.detail = (f"deck predicted to rise at {rise_end:.2f} m/s within {win:g} s of the contact > "
+                               f"{self.p.max_contact_rise_mps:.2f}")
+                return False
         if closing > self.p.max_closing_speed_mps:
             self.detail = f"predicted closing speed {closing:.2f} m/s > {self.p.max_closing_speed_mps:.2f}"
             return False
