@@ -13,7 +13,7 @@ each fault at one phase of the deck's heave; at sea state 5 the phase decides mo
     .venv/bin/python bench/fault_campaign.py --sea-state 5 --wind 8 --seeds 1-40 --states FINAL \\
         --fsm descent_rate_mps=1.0 --fsm final_descent_rate_mps=0.3 --fsm descent_brake_mps2=0
     .venv/bin/python bench/fault_campaign.py --sea-state 5 --wind 8 --seeds 1-40 --states TOUCHDOWN \
-        --set sim.scr_enable=0 --set controller.deck_loss_climb_mps=0 --fsm failsafe_heave_sigmas=0
+        --set sim.scr_enable=0 --set controller.failsafe_climb_mps=0 --fsm failsafe_heave_sigmas=0
 """
 
 from __future__ import annotations

@@ -195,8 +195,8 @@ class FsmParams(Params, kw_only=True):
                                               "following the deck (deck_tracking_fraction) and the closing speed and "
                                               "the quiescent window (1.0 m/s) checked on their own, 0.3 refused 94 % "
                                               "of the FINAL hold's ticks at sea state 6 and the median landing waited "
-                                              "45 s for a window; 0.7: 33 s, the closing p99 the same (README, tenth "
-                                              "round)")] = 0.7
+                                              "45 s for a window; 0.7 with max_contact_rise_mps: 37 s, the closing "
+                                              "p99 the same (README, tenth round)")] = 0.7
     max_contact_rise_mps: Annotated[float, Float("m/s", 0.0, 3.0,
                                                  "predictive (the kinematic push model): max predicted upward deck "
                                                  "velocity over the last contact_rise_window_s before the predicted "

@@ -13,7 +13,9 @@ as ``deck.sample_time_s`` on the airborne computer). Neither does I/O or reads a
   The vehicle starts ``small_cylinder_bottom_m`` above the predicted deck ``decision_latency_s`` from now and descends
   at ``touchdown_descent_mps`` plus ``deck_tracking_fraction`` of the deck's vertical velocity (capped at
   ``vehicle_max_descent_mps``). Permission when contact is predicted inside the forecast, the deck's upward velocity
-  stays below ``max_deck_rise_mps`` from the start of the push to ``contact_margin_s`` after contact, and the
+  stays below ``max_deck_rise_mps`` from the start of the push to ``contact_margin_s`` after contact (below
+  ``max_contact_rise_mps`` over its last ``contact_rise_window_s``: the vehicle follows a rising deck, the contact
+  comes while it is nearly still), and the
   predicted closing speed at contact is below ``max_closing_speed_mps`` ("the maximum safe upward platform velocity
   at touchdown", the thesis's future work).
   With ``vehicle_response_model`` (default) the push is simulated as the controller and the autopilot fly it: from the
