@@ -167,10 +167,17 @@ def test_the_gateway_killed_during_the_touchdown_push_no_longer_lands_off_the_de
     prof = load_profile("default")
     assert prof["sim"]["scr_enable"] == 1
     fault = Fault("kill", "mavlink-gateway", "TOUCHDOWN")
+    # the default: its deck-rise limits (the tenth round) start this push at another moment of the heave; safe too
     r, _ = fly_fault(prof, fault, wind_mps=8, sea_state=5, seed=14)
     assert r.fired and violations(r) == [] and r.contact_outcome is None
+    # the push as the campaign found it (the ninth round's 0.3 m/s rise limit): clear of the deck with the script,
+    # off the deck without it
+    ninth = copy.deepcopy(prof)
+    ninth.setdefault("fsm", {})["max_deck_rise_mps"] = 0.3
+    r, _ = fly_fault(ninth, fault, wind_mps=8, sea_state=5, seed=14)
+    assert r.fired and violations(r) == [] and r.contact_outcome is None
     assert r.min_height_unhealthy_m is not None and r.min_height_unhealthy_m > 1.0
-    off = copy.deepcopy(prof)
+    off = copy.deepcopy(ninth)
     off["sim"]["scr_enable"] = 0
     r_off, _ = fly_fault(off, fault, wind_mps=8, sea_state=5, seed=14)
     assert r_off.contact_outcome == "missed_deck"  # what the script prevents
