@@ -1275,8 +1275,31 @@ def test_touchdown_goes_back_to_the_hold_when_the_deck_falls_away(vd_mps, limit,
     _push_goes_around_or_lands(r, gone_around, "the deck falls away at 1.5 m/s > 1 m/s")
 
 
+@pytest.mark.parametrize("lean_deg, limit_deg, gone_around", [(30.0, 28.0, True), (27.0, 28.0, False),
+                                                             (30.0, 0.0, False)])
+def test_a_committed_push_goes_around_when_the_vehicle_leans_beyond_committed_max_lean_deg(lean_deg, limit_deg,
+                                                                                            gone_around):
+    """committed_max_lean_deg: a gust's lean that starts below the 0.45 m commit height (where touchdown_max_lean_deg,
+    26, no longer holds) goes back to the FINAL hold (a retry) beyond 28 deg; 27 deg, or the rule off (0, the tenth
+    round), lands leaning."""
+    r = Run(FsmParams(committed_max_lean_deg=limit_deg))
+    low = r.p.touchdown_commit_height_m - 0.05
+    _leaning_from(r, lean_deg, lambda r: _in_touchdown(r) and r.w.height() < low)
+    r.to_hover()
+    r.send("land")
+    r.until(in_state(State.TOUCHDOWN), 120, "TOUCHDOWN")
+    r.until(lambda r: r.w.height() < low, 30, "below the commit height")
+    r.until(lambda r: r.state() != State.TOUCHDOWN, 30, "leaving TOUCHDOWN")
+    if gone_around:
+        assert r.state() == State.FINAL and r.fsm.retries == 1, r.path()
+        assert "leaning 30 deg > 28 deg at 0." in r.fsm.transitions[-1].reason, r.fsm.transitions[-1].reason
+    else:
+        assert r.state() == State.LANDED, r.path()
+
+
 def test_the_lean_rule_is_off_at_zero_and_for_the_thesis_policy():
-    for params in (FsmParams(touchdown_max_lean_deg=0.0), FsmParams(permission_policy="thesis")):
+    for params in (FsmParams(touchdown_max_lean_deg=0.0, committed_max_lean_deg=0.0),
+                   FsmParams(permission_policy="thesis")):
         r = Run(params)
         _leaning_from(r, 40.0, lambda r: r.fsm.state == State.TOUCHDOWN)
         r.to_hover()

@@ -18,9 +18,12 @@ from deckland.services.fsm.core import WIND_LIMIT_REASON
 from deckland.envelope import load_profile
 from deckland.lockstep import fly_landing
 
+#: the default before the eleventh round: no lean rule below the commit height (committed_max_lean_deg), every
+#: earlier base too
+TENTH = {"fsm": {"committed_max_lean_deg": 0.0}}
 #: the default before the tenth round: the deck's predicted rise during the push limited to 0.3 m/s (the thesis's
 #: 0.2 m a second), every earlier base too
-NINTH = {"fsm": {"max_deck_rise_mps": 0.3}}
+NINTH = {"fsm": {"max_deck_rise_mps": 0.3, **TENTH["fsm"]}}
 #: the default before the ninth round: DESCENT at 1 m/s unbraked and FINAL at 0.3 m/s (the thesis's), every earlier base too
 EIGHTH = {"fsm": {"descent_rate_mps": 1.0, "final_descent_rate_mps": 0.3, "descent_brake_mps2": 0.0, **NINTH["fsm"]}}
 #: the default before the eighth round: heights above the deck at the antenna (0.15 m above the feet; the contact
@@ -315,3 +318,16 @@ def test_a_rise_limit_the_following_vehicle_needs_lands_without_the_go_arounds(s
     assert ninth.outcome == "landed" and ninth.retries == ninth_retries and ninth.time_to_land_s > 100.0, ninth
     assert new.outcome == "landed" and new.retries == 0 and new.time_to_land_s < 30.0, new
     assert new.touchdown_rel_vz_mps < 0.5, new
+
+
+@pytest.mark.parametrize("seed", [1734430202, 345753842])
+def test_a_push_that_stalls_over_the_deck_in_a_gust_goes_around_instead_of_tipping_over(seed):
+    """The eleventh round (the two tip-overs of the evaluation sweep 80035 at sea state 6, wind 12 m/s, ship steered
+    downwind; 80035 is spent for this rule): the push stalled ~0.1 m over the deck for 1-2 s while a gust leaned the
+    vehicle to ArduCopter's 30 deg ANGLE_MAX, below the 0.45 m commit height where the lean rule did not hold, and
+    it tipped over on a deck pitching 5-7 deg the other way (35 deg relative tilt). With the lean rule down to the
+    contact (touchdown_lean_floor_m 0) the push goes back to the FINAL hold and a later one lands."""
+    tenth = _fly_steered(_with("fsm", {}, base=TENTH), wind=12.0, sea=6, seed=seed)
+    new = _fly_steered(_profile(False), wind=12.0, sea=6, seed=seed)
+    assert tenth.outcome == "crashed" and "relative to the deck" in tenth.detail, tenth
+    assert new.outcome == "landed" and new.retries >= 1 and new.touchdown_rel_vz_mps < 0.5, new

@@ -1067,16 +1067,17 @@ class LandingFsm:
         return False
 
     def _leaning_too_far(self, h: float | None, dt: float, now: float) -> bool:
-        """TOUCHDOWN above ``touchdown_commit_height_m`` (predictive policy): the vehicle leans more than
-        ``touchdown_max_lean_deg`` for 0.3 s -> back to the FINAL hold (a retry). In strong wind over the deck the
-        lean plus the deck's pitch at contact tipped the vehicle over (35 deg relative tilt)."""
+        """TOUCHDOWN (predictive policy): the vehicle leans more than ``touchdown_max_lean_deg`` above
+        ``touchdown_commit_height_m``, or ``committed_max_lean_deg`` below it, for 0.3 s -> back to the FINAL hold (a
+        retry). In strong wind over the deck the lean plus the deck's pitch at contact tipped the vehicle over (35 deg
+        relative tilt), also in a committed push that stalled just over the deck in a gust."""
         p = self.p
-        if (not p.touchdown_max_lean_deg or not isinstance(self.policy, PredictivePermission) or h is None
-                or h <= p.touchdown_commit_height_m):
+        if not isinstance(self.policy, PredictivePermission) or h is None:
             return False
+        limit = p.touchdown_max_lean_deg if h > p.touchdown_commit_height_m else p.committed_max_lean_deg
         lean_deg = math.degrees(self.lean_rad)
-        if self._timer("leaning", lean_deg > p.touchdown_max_lean_deg, dt) >= 0.3:
-            self._fail(f"leaning {lean_deg:.0f} deg > {p.touchdown_max_lean_deg:g} deg at {h:.1f} m before contact "
+        if self._timer("leaning", bool(limit) and lean_deg > limit, dt) >= 0.3:
+            self._fail(f"leaning {lean_deg:.0f} deg > {limit:g} deg at {h:.2f} m before contact "
                        "(wind over the deck): a touchdown could tip over", now, back_to=State.FINAL)
             return True
         return False

@@ -297,6 +297,13 @@ class FsmParams(Params, kw_only=True):
                                                    "the vehicle over at 35 deg relative tilt in 9 m/s over the deck "
                                                    "(2 of 2400 steered landings); at 26 both landed after go-arounds, "
                                                    "at 24 more attempts gave up; 0: off")] = 26.0
+    committed_max_lean_deg: Annotated[float, Float("deg", 0.0, 90.0, "predictive: in TOUCHDOWN below "
+                                                   "touchdown_commit_height_m (the committed push) a lean beyond "
+                                                   "this for 0.3 s goes back to the FINAL hold (a retry): a push "
+                                                   "that stalled ~0.1 m over the deck, chasing it down from a crest "
+                                                   "in a gust, leaned to ANGLE_MAX and tipped over (35 deg relative "
+                                                   "tilt; sea state 6, wind 12: 2 of 200); 0: off (the tenth "
+                                                   "round)")] = 28.0
     push_start_max_lean_deg: Annotated[float, Float("deg", 0.0, 90.0, "predictive: FINAL starts the push only while "
                                                     "the vehicle leans at most this much (a lull in the wind over the "
                                                     "deck), so that a gust does not spend a retry on a push that "
