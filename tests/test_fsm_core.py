@@ -686,6 +686,26 @@ def test_no_force_disarm_when_the_vehicle_is_clear_of_the_deck():
     assert not any(c.action in ("disarm", "force_disarm") for c in r.w.sent)
 
 
+def test_no_force_disarm_onto_a_vehicle_that_hovers_just_over_the_deck():
+    """A contact guess, then the vehicle hangs 0.12 m over the deck (within the contact-lost margin, not resting: a
+    push chasing a rising deck) while the land detector stays silent: at land_detect_timeout_s the guess is dropped
+    with the reason and the push goes on, no force-disarm in the air (sea state 5, wind 12: it fell at 1.16 m/s)."""
+    p = FsmParams()
+    r = Run(p)
+    r.w.report_landed_state = False
+    r.to_hover()
+    r.send("land")
+    r.until(lambda r: r.fsm._contact_s is not None, 120, "contact")
+    r.w.veh_down -= 0.12
+    r.w.on_deck = False
+    r.w.tau = 1e9
+    r.run(p.land_detect_timeout_s + 0.5)
+    assert not any(c.action in ("disarm", "force_disarm") for c in r.w.sent)
+    assert r.state() == State.TOUCHDOWN and r.fsm._contact_s is None, r.path()
+    assert any("contact not confirmed" in tr.reason for tr in r.fsm.transitions) or "contact not confirmed" in \
+        r.fsm.reason, r.fsm.reason
+
+
 def test_contact_detected_by_height_when_the_autopilot_does_not_report_it():
     r = Run()
     r.w.report_landed_state = False

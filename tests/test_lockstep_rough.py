@@ -331,3 +331,14 @@ def test_a_push_that_stalls_over_the_deck_in_a_gust_goes_around_instead_of_tippi
     new = _fly_steered(_profile(False), wind=12.0, sea=6, seed=seed)
     assert tenth.outcome == "crashed" and "relative to the deck" in tenth.detail, tenth
     assert new.outcome == "landed" and new.retries >= 1 and new.touchdown_rel_vz_mps < 0.5, new
+
+
+def test_no_force_disarm_in_the_air_over_a_rising_deck():
+    """The eleventh round's evaluation sweep (80038, sea state 5, wind 12 m/s, ship steered downwind): the FSM guessed
+    a contact while the vehicle was ~0.07 m over a deck that then rose at up to 1.5 m/s; the lagging vehicle followed
+    it 0.1-0.25 m over it for 6 s, the land detector stayed silent (it was never on the deck), RTK still counted it
+    on the deck (within the 0.3 m contact-lost margin) and the force-disarm dropped it onto the deck at 1.16 m/s. The
+    force-disarm now needs the contact rule still holding (resting); the guess is dropped, the push goes on, and it
+    lands at once."""
+    r = _fly_steered(_profile(False), wind=12.0, sea=5, seed=1319207181)
+    assert r.outcome == "landed" and r.retries == 0 and r.touchdown_rel_vz_mps < 0.5, r

@@ -1000,7 +1000,7 @@ class LandingFsm:
             self._ref_m = max(TOUCHDOWN_REF_FLOOR_M, self._ref_m - rate * dt)
         self._rate_mps = rate
         if self._contact_s is not None:
-            self._after_contact(now, h)
+            self._after_contact(now, h, dt)
             return
         contact_now = hl.link_ok and hl.on_ground
         if not contact_now and h is not None and g.closing_mps is not None:
@@ -1016,7 +1016,7 @@ class LandingFsm:
                 self._t.pop(k, None)
             self.reason = (f"contact at {h if h is not None else math.nan:.2f} m: waiting for the autopilot's land "
                            "detector")
-            self._after_contact(now, h)
+            self._after_contact(now, h, dt)
             return
         edge_m = p.touchdown_edge_fraction * p.deck_radius_m
         out_s = self._timer("outside_deck", g.horizontal_error_m is None or g.horizontal_error_m > edge_m, dt)
@@ -1082,11 +1082,16 @@ class LandingFsm:
             return True
         return False
 
-    def _after_contact(self, now: float, h: float | None) -> None:
+    def _after_contact(self, now: float, h: float | None, dt: float) -> None:
         """On the deck (a contact guess): push on until the autopilot's land detector says on_ground, then a plain
-        disarm; the force-disarm only as the last resort (see the module docstring)."""
+        disarm; the force-disarm only as the last resort (see the module docstring), and only onto a vehicle that
+        RTK shows resting on the deck (the contact rule still holding): a guess on a vehicle chasing a rising deck
+        0.1 m above it was force-disarmed in the air and fell onto the deck at 1.16 m/s (sea state 5, wind 12)."""
         p, hl, t = self.p, self.health, self._t
         since = now - (self._contact_s or now)
+        closing = self.geo.closing_mps
+        resting = self._timer("resting", h is not None and h <= p.landed_height_m and closing is not None
+                              and abs(closing) <= p.landed_speed_mps, dt) >= p.landed_confirm_s
         if hl.link_ok and hl.armed is False:
             self._go(State.LANDED, f"contact, autopilot disarmed {since:.1f} s after it", now)
             return
@@ -1109,6 +1114,11 @@ class LandingFsm:
         if "force_disarm_sent" in t:
             return
         if since >= p.land_detect_timeout_s:
+            if h is not None and "disarm_sent" not in t and not resting and not (hl.link_ok and hl.on_ground):
+                self._contact_s = None  # a wrong guess: never disarm a vehicle that may be in the air
+                self.reason = (f"contact not confirmed {since:.1f} s after it (RTK {h:.2f} m above the deck, not "
+                               "resting; autopilot not on_ground): pushing on")
+                return
             if rtk_on_deck:
                 t["force_disarm_sent"] = now
                 self.reason = (f"last resort: force-disarm, the autopilot's land detector silent "
