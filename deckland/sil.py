@@ -201,6 +201,7 @@ def _sim_origin() -> str:
 class Launcher:
     def __init__(self, args: argparse.Namespace) -> None:
         self.args = args
+        self._scenario_problems = resolve_scenario(args)
         self.ports = Ports.free() if args.free_ports else Ports(args.router_port, args.mavlink_port,
                                                                args.gnss_vehicle_port, args.gnss_platform_port,
                                                                args.ui_port)
@@ -313,6 +314,8 @@ class Launcher:
                               ("--ship-speed", a.ship_speed), ("--route", self.launch_route())):
                 if val is not None:
                     out += [flag, str(val)]
+            if a.ship_heading is not None:  # the heading the relative wind was resolved for, whatever a config says
+                out += ["--param", f"ship_heading_deg={a.ship_heading}"]
             return out + ["--param", f"gusts={'true' if a.gusts else 'false'}", "--param",
                           f"turbulence={a.turbulence}", "--param", f"deck_radius_m={a.deck_radius}",
                           # the emulated vehicle is configured as deckland's vehicles are (README, VEHICLE_PARAMS)
@@ -360,6 +363,8 @@ class Launcher:
         the problems, each with the service's own message."""
         from deckland.cli import check_service
 
+        if self._scenario_problems:
+            return list(self._scenario_problems)
         problems = []
         if self.ardupilot:
             exe = self.args.ardupilot_sitl
@@ -700,6 +705,7 @@ class Mission:
                 "time_to_land_s": round(c.sim_time_s - land_t, 3) if (c and land_t is not None) else None,
                 "wind_mps": a.wind,
                 "wind_dir_deg": a.wind_dir,
+                "wind_off_bow_deg": a.wind_off_bow,
                 "gusts": a.gusts,
                 "ship_speed_mps": a.ship_speed,
                 "route": a.route,
@@ -735,11 +741,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--report", default=None, metavar="FILE", help="write the run's report (JSON) here")
     p.add_argument("--seed", type=int, default=1, help="world seed: wind, gusts, waves, route, GNSS noise")
     p.add_argument("--wind", type=float, default=0.0, help="mean wind speed, m/s")
-    p.add_argument("--wind-dir", type=float, default=0.0, help="direction the wind blows from, deg")
+    p.add_argument("--wind-dir", type=float, default=None, help="direction the wind blows from, deg (default 0)")
+    p.add_argument("--wind-off-bow", type=float, default=None, metavar="DEG",
+                   help="the ship steered for the recovery, as the envelope's signed sweeps fly it: the wind from "
+                        "DEG off the bow (0 on the bow, 180 from astern, clockwise), on a straight course (not "
+                        "with --wind-dir or --route turning)")
     p.add_argument("--sea-state", type=int, default=0, help="sea state 0-7 (Pierson-Moskowitz)")
     p.add_argument("--ship-speed", type=float, default=3.0, help="ship speed, m/s (default 3, about 6 knots)")
-    p.add_argument("--route", choices=["straight", "turning"], default="turning",
-                   help="ship route (default turning: a turn about every 50 s, as in the thesis)")
+    p.add_argument("--route", choices=["straight", "turning"], default=None,
+                   help="ship route (default turning: a turn about every 50 s, as in the thesis; straight with "
+                        "--wind-off-bow)")
     p.add_argument("--gusts", action=argparse.BooleanOptionalAction, default=True,
                    help="Dryden gusts on the mean wind (default on)")
     p.add_argument("--turbulence", choices=["light", "moderate"], default="light", help="Dryden intensity")
@@ -775,6 +786,34 @@ def build_parser() -> argparse.ArgumentParser:
                         "the sim is never restarted: its exit ends the run)")
     p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
     return p
+
+
+def resolve_scenario(args: argparse.Namespace) -> list[str]:
+    """Fill in the scenario's defaults, the relative wind (``--wind-off-bow``) as a compass direction for the ship's
+    steady heading; the options that contradict it, each with what to fix."""
+    from deckland.services.sim.params import SimParams
+
+    if hasattr(args, "ship_heading"):
+        return []  # resolved already
+    off = getattr(args, "wind_off_bow", None)
+    if off is None:
+        args.wind_dir = 0.0 if args.wind_dir is None else args.wind_dir
+        args.route = args.route or "turning"
+        args.ship_heading = None
+        return []
+    problems = []
+    if not 0.0 <= off < 360.0:
+        problems.append(f"--wind-off-bow {off:g}: give the relative wind in [0, 360) deg off the bow")
+    if args.wind_dir is not None:
+        problems.append("--wind-off-bow and --wind-dir both set: the relative wind sets the compass direction, "
+                        "give one of them")
+    if args.route == "turning":
+        problems.append("--wind-off-bow with --route turning: a relative wind needs the ship on a steady course "
+                        "(--route straight, the default with --wind-off-bow)")
+    args.ship_heading = SimParams().ship_heading_deg
+    args.wind_dir = (args.ship_heading + off) % 360.0
+    args.route = "straight"
+    return problems
 
 
 def main(argv: list[str] | None = None) -> int:

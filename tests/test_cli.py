@@ -147,6 +147,41 @@ def test_sil_passes_the_origin_as_one_argument():
         assert len(arg.split("=", 1)[1].split(",")) == 3
 
 
+def _sim_args(*flags: str) -> list[str]:
+    from deckland.sil import Launcher, build_parser
+
+    (sim,) = [c for c in Launcher(build_parser().parse_args(["--free-ports", "--headless", *flags])).plan()
+              if c.name == "sim"]
+    return sim.args
+
+
+def _flag(args: list[str], flag: str) -> str:
+    return args[args.index(flag) + 1]
+
+
+def test_sil_wind_off_bow_steers_the_ship_as_the_envelope_does():
+    """--wind-off-bow 135: the wind from 135 deg off the bow of a ship on a straight course, the compass direction
+    resolved for the heading the sim is given; without it the defaults are as before (wind from 0, turning)."""
+    steered = _sim_args("--wind-off-bow", "135", "--wind", "8")
+    assert _flag(steered, "--route") == "straight" and float(_flag(steered, "--wind-dir")) == 135.0
+    assert "ship_heading_deg=0.0" in steered
+    plain = _sim_args("--wind", "8")
+    assert _flag(plain, "--route") == "turning" and float(_flag(plain, "--wind-dir")) == 0.0
+    assert not any(a.startswith("ship_heading_deg=") for a in plain)
+
+
+@pytest.mark.parametrize("flags, says", [
+    (["--wind-off-bow", "90", "--wind-dir", "10"], "--wind-off-bow and --wind-dir both set"),
+    (["--wind-off-bow", "90", "--route", "turning"], "needs the ship on a steady course"),
+    (["--wind-off-bow", "400"], "--wind-off-bow 400: give the relative wind in [0, 360)"),
+])
+def test_sil_contradicting_wind_options_stop_before_anything_starts(flags, says, caplog):
+    from deckland.sil import main
+
+    assert main(["--headless", "--free-ports", *flags]) == 2
+    assert says in caplog.text and "nothing started" in caplog.text
+
+
 # ------------------------------------------------------------------------------------------------ router
 @pytest.mark.process
 def test_router_on_a_busy_port_says_so_and_exits_2():
