@@ -1004,8 +1004,7 @@ class LandingFsm:
             return
         contact_now = hl.link_ok and hl.on_ground
         if not contact_now and h is not None and g.closing_mps is not None:
-            contact_now = self._timer("low", h <= p.landed_height_m and abs(g.closing_mps)
-                                      <= p.landed_speed_mps, dt) >= p.landed_confirm_s
+            contact_now = self._timer("low", self._contact_rule(h), dt) >= p.landed_confirm_s
         if contact_now:
             self._contact_s = now
             if "mean" in self._t:
@@ -1082,6 +1081,12 @@ class LandingFsm:
             return True
         return False
 
+    def _contact_rule(self, h: float | None) -> bool:
+        """RTK shows the vehicle on the deck: below ``landed_height_m`` with |closing| below ``landed_speed_mps``
+        (held for ``landed_confirm_s``: the contact guess, and the force-disarm's resting vehicle)."""
+        c = self.geo.closing_mps
+        return h is not None and c is not None and h <= self.p.landed_height_m and abs(c) <= self.p.landed_speed_mps
+
     def _after_contact(self, now: float, h: float | None, dt: float) -> None:
         """On the deck (a contact guess): push on until the autopilot's land detector says on_ground, then a plain
         disarm; the force-disarm only as the last resort (see the module docstring), and only onto a vehicle that
@@ -1089,9 +1094,7 @@ class LandingFsm:
         0.1 m above it was force-disarmed in the air and fell onto the deck at 1.16 m/s (sea state 5, wind 12)."""
         p, hl, t = self.p, self.health, self._t
         since = now - (self._contact_s or now)
-        closing = self.geo.closing_mps
-        resting = self._timer("resting", h is not None and h <= p.landed_height_m and closing is not None
-                              and abs(closing) <= p.landed_speed_mps, dt) >= p.landed_confirm_s
+        resting = self._timer("resting", self._contact_rule(h), dt) >= p.landed_confirm_s
         if hl.link_ok and hl.armed is False:
             self._go(State.LANDED, f"contact, autopilot disarmed {since:.1f} s after it", now)
             return
