@@ -10,7 +10,7 @@ import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, TypeVar
+from typing import Any
 
 import msgspec
 
@@ -30,15 +30,7 @@ from deckland.shared.bus import LocalBus
 from deckland.shared.deck import Deck
 from deckland.shared.geodesy import NedFrame
 from deckland.shared.messages import AutopilotOdometry, OperatorCommand, OperatorCommandName
-
-_C = TypeVar("_C")
-
-try:
-    from mypy_extensions import mypyc_attr
-except ImportError:  # without the dev tools (the services' install) this module is plain Python: no hints needed
-
-    def mypyc_attr(*_attrs: str, **_kwattrs: object) -> Callable[[_C], _C]:
-        return lambda cls: cls
+from deckland.shared.native import mypyc_attr
 
 #: simulated time 0 as UNIX seconds (2026-01-01T00:00:00Z): fixed, so a seed gives the same GNSS epochs every run
 UNIX0_S = 1_767_225_600.0

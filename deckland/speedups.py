@@ -42,6 +42,7 @@ MODULES: tuple[str, ...] = (
     "deckland.services.sim.contact",
     "deckland.services.sim.gnss",
     "deckland.services.sim.rtklib_format",
+    "deckland.services.sim.scripting",
     "deckland.services.sim.ship",
     "deckland.services.sim.vehicle",
     "deckland.services.sim.waves",

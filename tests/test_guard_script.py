@@ -129,6 +129,20 @@ def test_the_message_structure_is_ardupilots():
     assert crc == int.from_bytes(wire[-2:], "little")
 
 
+def test_the_checksum_is_mavlinks_x25_for_any_bytes():
+    """The table-driven checksum against pymavlink's own X.25 (byte by byte), over random messages and seeds."""
+    import random
+
+    from pymavlink.generator.mavcrc import x25crc
+
+    from deckland.services.sim.scripting import _x25
+
+    rng = random.Random(7)
+    for n in range(300):
+        data = bytes(rng.randrange(256) for _ in range(n % 70))
+        assert _x25(data) == x25crc(data).crc, data.hex()
+
+
 def test_the_sil_emulation_runs_the_guard_over_real_mavlink(tmp_path):
     """A GCS over TCP (pymavlink, sysid 255 = SYSID_MYGCS here): its setpoints keep the guard quiet; when they stop,
     the vehicle climbs on its own and says why."""

@@ -37,7 +37,7 @@ as ``deck.sample_time_s`` on the airborne computer). Neither does I/O or reads a
 from __future__ import annotations
 
 import math
-from typing import Protocol
+from typing import Any, Protocol
 
 from deckland.shared.deck import push_time_s
 from deckland.shared.messages import DeckState
@@ -45,17 +45,28 @@ from deckland.shared.messages import DeckState
 from .params import FsmParams
 
 
+# One-entry memos of the forecast's statistics, by the deck state's (and its forecast list's) identity: the FSM asks
+# for them several times a tick at 50 Hz, of a deck state the estimator sends at 25 Hz. Messages are never changed
+# after they are built, and the memo holds the object itself, so an identity cannot be reused by another.
+_SIGMA_LAST: list[Any] = []  # [deck, sigma]
+_OMEGA_LAST: list[Any] = []  # [forecast list, step s, omega]
+
+
 def deck_heave_sigma_m(deck: DeckState | None) -> float | None:
     """How much the deck heaves: the larger of the estimator's running heave sigma and the standard deviation of its
     forecast (which follows a change of sea at once). None without a deck."""
     if deck is None:
         return None
+    last = _SIGMA_LAST
+    if last and last[0] is deck:
+        return float(last[1])
     fc = deck.forecast_down_m
     sd = 0.0
     if len(fc) >= 2:
         m = sum(fc) / len(fc)
         sd = math.sqrt(sum([(x - m) ** 2 for x in fc]) / len(fc))
     sigma: float = max(deck.heave_sigma_m, sd)
+    _SIGMA_LAST[:] = [deck, sigma]
     return sigma
 
 
@@ -78,15 +89,18 @@ def touchdown_rate_mps(params: FsmParams, deck: DeckState | None) -> float:
 
 def forecast_omega_radps(fc: list[float], dt: float) -> float:
     """The forecast's angular frequency, rms acceleration / rms rate (0.3..3 rad/s; 0.8 for a flat forecast)."""
+    last = _OMEGA_LAST
+    if last and last[0] is fc and last[1] == dt:
+        return float(last[2])
     n = len(fc) - 1
     if n < 2 or dt <= 0.0:
         return 0.8
     slopes = [(fc[k + 1] - fc[k]) / dt for k in range(n)]
     rms_rate = math.sqrt(sum([v * v for v in slopes]) / n)
     rms_acc = math.sqrt(sum([((slopes[k + 1] - slopes[k]) / dt) ** 2 for k in range(n - 1)]) / (n - 1))
-    if rms_rate < 1e-6:
-        return 0.8
-    return min(max(rms_acc / rms_rate, 0.3), 3.0)
+    w = 0.8 if rms_rate < 1e-6 else min(max(rms_acc / rms_rate, 0.3), 3.0)
+    _OMEGA_LAST[:] = [fc, dt, w]
+    return w
 
 
 def quiescent_window(params: FsmParams, deck: DeckState, t0_s: float, t1_s: float,

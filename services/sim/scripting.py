@@ -31,6 +31,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from deckland.shared.native import mypyc_attr
+
 log = logging.getLogger(__name__)
 
 #: deckland's own scripts (package data ``deckland/ardupilot_scripts``): what a field vehicle's APM/scripts holds
@@ -87,6 +89,7 @@ python = nil
 """
 
 
+@mypyc_attr(native_class=False)  # an exception: compiled modules cannot derive native classes from one
 class ScriptingUnavailable(RuntimeError):
     """SCR_ENABLE 1 on the emulation without the lupa package (deckland[ground] installs it)."""
 
@@ -113,19 +116,39 @@ class _MavlinkRx:
     dropped: int = 0
 
 
-def _x25(data: bytes, crc: int = 0xFFFF) -> int:
-    for b in data:
-        tmp = b ^ (crc & 0xFF)
+def _x25_table() -> tuple[int, ...]:
+    """MAVLink's X.25 checksum (CRC-16/MCRF4XX) one byte at a time: the update of a zero byte from each low byte."""
+    table = []
+    for low in range(256):
+        tmp = low
         tmp = (tmp ^ (tmp << 4)) & 0xFF
-        crc = ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
+        table.append(((tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF)
+    return tuple(table)
+
+
+_X25 = _x25_table()
+
+
+def _x25(data: bytes, crc: int = 0xFFFF) -> int:
+    # the byte-wise update depends on (byte ^ crc) & 0xFF only, so a table of 256 does it (every setpoint's message)
+    table = _X25
+    for b in data:
+        crc = (crc >> 8) ^ table[(b ^ crc) & 0xFF]
     return crc
 
 
-def _crc_extra(msgid: int) -> int:
-    from pymavlink.dialects.v20 import ardupilotmega as mav
+#: msgid -> MAVLink CRC_EXTRA (pymavlink's ardupilotmega dialect), filled on first use
+_CRC_EXTRA: dict[int, int] = {}
 
-    cls = mav.mavlink_map.get(msgid)
-    return int(cls.crc_extra) if cls is not None else 0
+
+def _crc_extra(msgid: int) -> int:
+    got = _CRC_EXTRA.get(msgid)
+    if got is None:
+        from pymavlink.dialects.v20 import ardupilotmega as mav
+
+        cls = mav.mavlink_map.get(msgid)
+        got = _CRC_EXTRA[msgid] = int(cls.crc_extra) if cls is not None else 0
+    return got
 
 
 def mavlink_message_t(msgid: int, sysid: int, compid: int, payload: bytes, seq: int = 0) -> bytes:
