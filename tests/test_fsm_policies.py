@@ -485,3 +485,23 @@ def test_quiescent_window_never_asks_more_acceleration_than_the_vehicle_has():
     assert quiescent_window(FsmParams(vehicle_max_accel_mps2=2.5), deck, 0.0, 0.6)[0]
     ok, why = quiescent_window(FsmParams(vehicle_max_accel_mps2=1.0), deck, 0.0, 0.6)
     assert not ok and "acceleration" in why and "> 1.00" in why, why
+
+
+def test_forecast_statistics_are_those_of_the_deck_asked_about():
+    """The statistics are kept for the last deck state (the FSM asks several times a tick): another state, even one
+    asked about in turn with the first, gets its own, and the kept value is the one computed afresh."""
+    from deckland.services.fsm import policies as pol
+
+    calm = deck_at(T0, lambda t: -5.0 + 0.1 * math.sin(t))
+    rough = deck_at(T0, lambda t: -5.0 + 1.5 * math.sin(1.2 * t))
+    fresh = {id(d): (math.sqrt(sum((x - sum(d.forecast_down_m) / len(d.forecast_down_m)) ** 2
+                                   for x in d.forecast_down_m) / len(d.forecast_down_m)))
+             for d in (calm, rough)}
+    for d in (calm, rough, calm, calm, rough):
+        assert pol.deck_heave_sigma_m(d) == pytest.approx(fresh[id(d)], rel=1e-12)
+    w_calm = pol.forecast_omega_radps(calm.forecast_down_m, DECK_FORECAST_STEP_S)
+    w_rough = pol.forecast_omega_radps(rough.forecast_down_m, DECK_FORECAST_STEP_S)
+    assert w_rough == pytest.approx(1.2, abs=0.1) and w_calm == pytest.approx(1.0, abs=0.1)
+    assert pol.forecast_omega_radps(calm.forecast_down_m, DECK_FORECAST_STEP_S) == w_calm
+    # the same list with another step is another forecast
+    assert pol.forecast_omega_radps(calm.forecast_down_m, 2 * DECK_FORECAST_STEP_S) == pytest.approx(w_calm / 2)
