@@ -108,18 +108,23 @@ class ArHeaveForecaster:
         if self.coef is None or self._t_grid is None or len(self._grid) < self.order:
             return None
         p = self.order
-        coef = self.coef.tolist()
+        coef: list[float] = self.coef.tolist()
         hist = [v - self.mean for v in list(self._grid)[-p:]][::-1]  # newest first
         t_end = t0 + (n - 1) * step_s
         m = max(int(math.ceil((t_end - self._t_grid) / self.dt)) + 1, 1)
         vals = [hist[0]]
         psi = [1.0]  # impulse response of the AR filter
         for k in range(1, m + 1):
-            v = sum(c * h for c, h in zip(coef, hist, strict=False))
+            # plain loops, summed left to right from 0.0 as sum() does (the same bits), without a generator and zip
+            v = 0.0
+            for i in range(p):
+                v += coef[i] * hist[i]
             hist.insert(0, v)
             hist.pop()
             vals.append(v)
-            ps = sum(coef[i] * psi[k - 1 - i] for i in range(min(p, k)))
+            ps = 0.0
+            for i in range(min(p, k)):
+                ps += coef[i] * psi[k - 1 - i]
             psi.append(ps)
         var = [0.0]
         acc = 0.0
