@@ -35,6 +35,7 @@ MODULES: tuple[str, ...] = (
     "deckland.shared.angles",
     "deckland.shared.geodesy",
     "deckland.shared.timebase",
+    "deckland.shared.flare",
     "deckland.shared.rtk",
     "deckland.shared.bus",
     "deckland.services.sim.ardupilot_params",

@@ -18,7 +18,6 @@ and is not modelled.
 
 from __future__ import annotations
 
-import math
 from typing import TypeVar
 
 import msgspec
@@ -38,8 +37,8 @@ HEAVE_LEAD_S = 0.3
 
 #: the touchdown push's flare: below ``FLARE_HEIGHT_M`` above the deck the controller tapers the push's rate relative
 #: to the deck (linearly in the height) to ``FLARE_RATE_MPS`` at it (``ControllerParams.touchdown_flare_*``), and the
-#: fsm times the push with the same flare (``FsmParams.push_flare_*``, :func:`push_time_s`): one value, the default
-#: of both (a profile or config that sets them apart is refused)
+#: fsm times the push with the same flare (``FsmParams.push_flare_*``; the two as functions: shared/flare.py): one
+#: value, the default of both (a profile or config that sets them apart is refused)
 FLARE_HEIGHT_M = 1.0
 FLARE_RATE_MPS = 0.2
 
@@ -50,31 +49,6 @@ FLARE_RATE_MPS = 0.2
 VEHICLE_HEIGHT_OFFSET_M = 0.15
 
 P = TypeVar("P", bound=Params)
-
-
-def flared_rate_mps(rate_mps: float, height_m: float, flare_height_m: float, flare_rate_mps: float) -> float:
-    """The push's descent rate relative to the deck at ``height_m`` above it: ``rate_mps``, tapered below
-    ``flare_height_m`` linearly in the height to ``flare_rate_mps`` at the deck (never faster than ``rate_mps``; no
-    flare when ``flare_height_m`` is 0 or the rate is no faster than the flare's)."""
-    if flare_height_m <= 0.0 or rate_mps <= flare_rate_mps:
-        return rate_mps
-    frac = max(height_m, 0.0) / flare_height_m
-    if frac >= 1.0:
-        return rate_mps
-    return flare_rate_mps + (rate_mps - flare_rate_mps) * frac
-
-
-def push_time_s(height_m: float, rate_mps: float, flare_height_m: float, flare_rate_mps: float) -> float:
-    """Time to close ``height_m`` at :func:`flared_rate_mps` (relative to the deck): linear above the flare,
-    exponential in it (dh/dt = -(r_f + k h), k = (rate - r_f) / h_f)."""
-    h = max(height_m, 0.0)
-    if rate_mps <= 0.0:
-        return math.inf
-    if flare_height_m <= 0.0 or rate_mps <= flare_rate_mps:
-        return h / rate_mps
-    above = max(h - flare_height_m, 0.0) / rate_mps
-    k = (rate_mps - flare_rate_mps) / flare_height_m
-    return above + math.log((flare_rate_mps + k * min(h, flare_height_m)) / flare_rate_mps) / k
 
 
 def DeckRadius(description: str = "Radius of the landing deck (landing circle)") -> msgspec.Meta:  # noqa: N802

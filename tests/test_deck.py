@@ -17,10 +17,9 @@ from deckland.shared.deck import (
     RADIUS_MAX_M,
     RADIUS_MIN_M,
     Deck,
-    flared_rate_mps,
-    push_time_s,
     within_deck,
 )
+from deckland.shared.flare import flared_rate_mps, push_time_s
 from deckland.shared.params import ParamError, definitions, load
 from test_fsm_core import Run
 

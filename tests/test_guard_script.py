@@ -133,9 +133,8 @@ def test_the_checksum_is_mavlinks_x25_for_any_bytes():
     """The table-driven checksum against pymavlink's own X.25 (byte by byte), over random messages and seeds."""
     import random
 
-    from pymavlink.generator.mavcrc import x25crc
-
     from deckland.services.sim.scripting import _x25
+    from pymavlink.generator.mavcrc import x25crc
 
     rng = random.Random(7)
     for n in range(300):

@@ -32,7 +32,7 @@ from typing import Literal
 
 import numpy as np
 from deckland.shared.angles import wrap_pi
-from deckland.shared.deck import flared_rate_mps
+from deckland.shared.flare import flared_rate_mps
 from deckland.shared.messages import AutopilotOdometry, DeckState, FsmState, RtkSolution, VelocityCommand
 from deckland.shared.rtk import fix_at_least
 

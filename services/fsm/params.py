@@ -245,7 +245,7 @@ class FsmParams(Params, kw_only=True):
     push_flare_height_m: Annotated[float, Float("m", 0.0, 5.0, "predictive: the push's rate tapers below this height above "
                                                 "the deck (the controller's touchdown_flare_height_m: the same "
                                                 "value); the contact it predicts and the window it checks come "
-                                                "that much later (shared/deck.py push_time_s); 0: no flare")] = FLARE_HEIGHT_M
+                                                "that much later (shared/flare.py push_time_s); 0: no flare")] = FLARE_HEIGHT_M
     push_flare_rate_mps: Annotated[float, Float("m/s", 0.05, 2.0, "predictive: the rate the flare ends at (the "
                                                 "controller's touchdown_flare_rate_mps: the same)")] = FLARE_RATE_MPS
     max_contact_in_s: Annotated[float, Float("s", 0.5, 30.0, "predictive: contact must be predicted within this time (the forecast "

@@ -39,11 +39,10 @@ from __future__ import annotations
 import math
 from typing import Any, Protocol
 
-from deckland.shared.deck import push_time_s
+from deckland.shared.flare import push_time_s
 from deckland.shared.messages import DeckState
 
 from .params import FsmParams
-
 
 # One-entry memos of the forecast's statistics, by the deck state's (and its forecast list's) identity: the FSM asks
 # for them several times a tick at 50 Hz, of a deck state the estimator sends at 25 Hz. Messages are never changed
