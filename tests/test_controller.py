@@ -779,3 +779,20 @@ def test_a_dead_fsm_is_stale_at_once():
     assert c.vd_mps > 0.0 and ctl.mode == "track"
     c = ctl.step(ControllerInputs(fsm=f, fsm_gone=True, **inp), T0 + 0.04)
     assert "fsm stale" in ctl.mode and c.vd_mps == pytest.approx(-2.0)
+
+
+def test_the_controllers_hypot_is_the_c_librarys_bit_for_bit():
+    """The controller's norms are numpy's hypot (the C library's) to the last bit, which math.hypot is not for
+    some inputs: the lockstep's results depend on it."""
+    import random
+
+    import numpy as np
+
+    from deckland.services.controller.core import _hypot
+
+    rng = random.Random(3)
+    pairs = [(rng.uniform(-1, 1) * 10.0 ** rng.randint(-8, 3), rng.uniform(-1, 1) * 10.0 ** rng.randint(-8, 3))
+             for _ in range(50_000)]
+    assert all(_hypot(x, y) == float(np.hypot(x, y)) for x, y in pairs)
+    assert any(math.hypot(x, y) != float(np.hypot(x, y)) for x, y in pairs)  # the test tells the two apart
+    assert _hypot(math.inf, 1.0) == math.inf and math.isnan(_hypot(math.nan, 1.0))

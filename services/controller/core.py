@@ -30,7 +30,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
-import numpy as np
 from deckland.shared.angles import wrap_pi
 from deckland.shared.flare import flared_rate_mps
 from deckland.shared.messages import AutopilotOdometry, DeckState, FsmState, RtkSolution, VelocityCommand
@@ -171,8 +170,9 @@ DECK_LOSS_PID_BAND_M = 0.3
 
 
 def _hypot(x: float, y: float) -> float:
-    # numpy's hypot (the C library's), not math.hypot: the two differ in the last bit for some inputs
-    return float(np.hypot(x, y))
+    # the C library's hypot, which numpy's is and CPython's complex abs calls (math.hypot is CPython's own: other
+    # last bits for some inputs); a complex abs costs a tenth of a numpy scalar call
+    return abs(complex(x, y))
 
 
 def saturate_horizontal(vn: float, ve: float, limit: float) -> tuple[float, float]:
