@@ -787,7 +787,6 @@ def test_the_controllers_hypot_is_the_c_librarys_bit_for_bit():
     import random
 
     import numpy as np
-
     from deckland.services.controller.core import _hypot
 
     rng = random.Random(3)
