@@ -1,5 +1,5 @@
 """Speed of `deckland envelope`: simulated seconds per wall second of a small sweep on N worker processes, CPU per
-landing, and where one landing's time goes (cProfile, by core).
+landing, and where one landing's time goes (cProfile, by core; for the compiled cores: bench/profile_envelope.py).
 
     .venv/bin/python bench/bench_envelope.py [--workers 2] [--winds 0,8] [--sea-states 0,4] [--seeds 2]
                                              [--profile default] [--physics-rate 100] [--pure]
@@ -51,7 +51,8 @@ def breakdown(profile: dict, wind: float, sea: int, seed: int) -> None:
             if func == f and fname.endswith(file):
                 found[part] = found.get(part, 0.0) + ct
     if speedups.active():
-        print("\n(compiled cores: cProfile sees only the pure modules' functions; --pure for the whole breakdown)")
+        print("\n(compiled cores: cProfile sees only the pure modules' functions; --pure for the pure Python's "
+              "breakdown, bench/profile_envelope.py for the compiled cores)")
     print(f"\none landing under cProfile (wind {wind:g}, sea {sea}, seed {seed}: {res.outcome}, "
           f"{res.sim_seconds:.0f} simulated s, {total:.2f} s profiled):")
     for part, ct in sorted(found.items(), key=lambda kv: -kv[1]):
