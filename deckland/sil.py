@@ -793,7 +793,7 @@ def resolve_scenario(args: argparse.Namespace) -> list[str]:
     steady heading; the options that contradict it, each with what to fix."""
     from deckland.services.sim.params import SimParams
 
-    off = getattr(args, "wind_off_bow", None)
+    off = args.wind_off_bow
     if off is None:
         args.wind_dir = 0.0 if args.wind_dir is None else args.wind_dir
         args.route = args.route or "turning"

@@ -120,8 +120,7 @@ def _x25_table() -> tuple[int, ...]:
     """MAVLink's X.25 checksum (CRC-16/MCRF4XX) one byte at a time: the update of a zero byte from each low byte."""
     table = []
     for low in range(256):
-        tmp = low
-        tmp = (tmp ^ (tmp << 4)) & 0xFF
+        tmp = (low ^ (low << 4)) & 0xFF
         table.append(((tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF)
     return tuple(table)
 
